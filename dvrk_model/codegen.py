@@ -109,6 +109,11 @@ class GeneratedDynamics:
     ``ValueError`` naming the argument.
     """
 
+    @staticmethod
+    def unsupported(arm: Any) -> str:
+        """Why the generated module cannot evaluate ``arm`` ("" if it can)."""
+        return "the generated module predates the tree model; regenerate it with `python -m dvrk_model.codegen`"
+
     def __init__(self, psm: Any = None) -> None:
         from .generated import psm_dynamics
         from .psm import PSM

@@ -28,7 +28,7 @@ import numpy as np
 
 from ._validate import as_finite_scalar, as_float_array
 
-__all__ = ["DHRow", "Chain", "trig", "dh_transforms", "chain_frames", "frame_jacobian"]
+__all__ = ["DHRow", "Tree", "Chain", "trig", "dh_transforms", "chain_frames", "tree_frames", "frame_jacobian"]
 
 JointType = Literal["R", "P"]
 
@@ -69,26 +69,41 @@ class DHRow:
 
 
 @dataclass(frozen=True)
-class Chain:
-    """A serial chain of standard DH rows, base frame 0 first.
+class Tree:
+    """A kinematic tree of standard DH rows: body k hangs from body ``parents[k]`` (−1: frame 0).
+
+    Body k's frame is carried by its row from its parent's frame:
+    ``T_0^{k} = T_0^{parent} A_k(q_k)``. Parents come first (``parents[k] < k``), so
+    one pass in index order visits every parent before its children. A serial
+    chain (:class:`Chain`) is the tree with ``parents = (−1, 0, 1, …)``.
 
     >>> import numpy as np
-    >>> arm = Chain((DHRow(0, 0, 1.0, 0), DHRow(0, 0, 1.0, 0)))   # planar 2R, unit links
-    >>> np.round(arm.fk([0.0, np.pi / 2])[:3, 3], 12)
-    array([1., 1., 0.])
+    >>> t = Tree((DHRow(0, 0, 1.0, 0), DHRow(0, 0, 1.0, 0), DHRow(0, 0, 0.5, 0)), (-1, 0, 0))
+    >>> np.round(t.frames([0.0, np.pi / 2, 0.0])[..., 1:, :2, 3], 12) + 0.0   # two children of body 0
+    array([[1. , 0. ],
+           [1. , 1. ],
+           [1.5, 0. ]])
     """
 
     rows: tuple[DHRow, ...]
+    parents: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         rows = tuple(self.rows)
         if not rows or not all(isinstance(r, DHRow) for r in rows):
-            raise ValueError(f"Chain.rows must be a non-empty sequence of DHRow; got {self.rows!r}")
+            raise ValueError(f"{type(self).__name__}.rows must be a non-empty sequence of DHRow; got {self.rows!r}")
+        parents = tuple(self.parents) if self.parents else tuple(range(-1, len(rows) - 1))
+        if len(parents) != len(rows):
+            raise ValueError(f"parents must have one entry per row ({len(rows)}); got {len(parents)}")
+        for k, p in enumerate(parents):
+            if not isinstance(p, (int, np.integer)) or not -1 <= int(p) < k:
+                raise ValueError(f"parents[{k}] must be an integer in -1…{k - 1} (parents come first); got {p!r}")
         object.__setattr__(self, "rows", rows)
+        object.__setattr__(self, "parents", tuple(int(p) for p in parents))
 
     @property
     def n(self) -> int:
-        """Number of joints."""
+        """Number of joints (= bodies)."""
         return len(self.rows)
 
     @property
@@ -107,8 +122,24 @@ class Chain:
         return tab
 
     def frames(self, q: Any) -> np.ndarray:
-        """All frames ``T_0^i``, i = 0…n, shape ``(..., n+1, 4, 4)``, in frame 0."""
-        return chain_frames(self.table(q))
+        """All frames ``T_0^k``, k = 0…n (frame 0 first), shape ``(..., n+1, 4, 4)``, in frame 0."""
+        return tree_frames(self.table(q), self.parents)
+
+
+@dataclass(frozen=True)
+class Chain(Tree):
+    """A serial chain of standard DH rows, base frame 0 first (a :class:`Tree` with parents k − 1).
+
+    >>> import numpy as np
+    >>> arm = Chain((DHRow(0, 0, 1.0, 0), DHRow(0, 0, 1.0, 0)))   # planar 2R, unit links
+    >>> np.round(arm.fk([0.0, np.pi / 2])[:3, 3], 12)
+    array([1., 1., 0.])
+    """
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.parents != tuple(range(-1, self.n - 1)):
+            raise ValueError(f"a Chain's parents are (-1, 0, …, n-2); got {self.parents} — use Tree")
 
     def fk(self, q: Any) -> np.ndarray:
         """Pose ``T_0^n`` of the last frame, shape ``(..., 4, 4)``."""
@@ -140,12 +171,17 @@ def dh_transforms(table: Any) -> np.ndarray:
 
 def chain_frames(table: Any) -> np.ndarray:
     """Cumulative poses ``T_0^i = A_1 ⋯ A_i`` for i = 0…n, shape ``(..., n+1, 4, 4)``."""
+    return tree_frames(table, tuple(range(-1, np.shape(table)[-2] - 1)))
+
+
+def tree_frames(table: Any, parents: Sequence[int]) -> np.ndarray:
+    """Poses ``T_0^k = T_0^{parent(k)} A_k`` (frame 0 first), shape ``(..., n+1, 4, 4)``; parents first."""
     A = dh_transforms(table)
     n = A.shape[-3]
     T = np.empty(A.shape[:-3] + (n + 1, 4, 4), dtype=A.dtype)
     T[..., 0, :, :] = np.eye(4)
-    for i in range(n):
-        T[..., i + 1, :, :] = T[..., i, :, :] @ A[..., i, :, :]
+    for k, p in enumerate(parents):
+        T[..., k + 1, :, :] = T[..., p + 1, :, :] @ A[..., k, :, :]
     return T
 
 

@@ -1,4 +1,4 @@
-"""The partition ``B(q) q̈ + C(q, q̇) q̇ + g(q) = τ`` of a DH chain, built from Newton–Euler.
+"""The partition ``B(q) q̈ + C(q, q̇) q̇ + g(q) = τ`` of a DH tree (or chain), built from Newton–Euler.
 
 Source: SPEC.md §8; Siciliano et al. §7.2 (Christoffel symbols) and §7.5.
 Every function here is :func:`dvrk_model.newton_euler.rnea` with some inputs
@@ -15,8 +15,13 @@ the Christoffel symbols ``c_ijk = ½(∂b_ij/∂q_k + ∂b_ik/∂q_j − ∂b_jk
 polarisation ``Σ_k c_ijk q̇_k = [h_i(e_j + q̇) − h_i(e_j − q̇)]/4``, which is
 ``C_ij``. With this C, ``Ḃ − 2C`` is skew-symmetric.
 
-:class:`ChainModel` bundles a :class:`~dvrk_model.dh.Chain`, its link
-inertials and gravity, validates states, and exposes these as methods.
+Every function also takes the tree's ``parents`` and, where it says so, a constant
+projection ``A`` (n, m) to reduced coordinates q = A q̄ + c (SPEC §8: ``Aᵀ g``, ``Aᵀ B A``,
+``Aᵀ C A``, ``Aᵀ Y``), computed with m Newton–Euler calls instead of n.
+
+:class:`TreeModel` (alias ``ChainModel``) bundles a :class:`~dvrk_model.dh.Tree` or
+:class:`~dvrk_model.dh.Chain`, its body inertials and gravity, validates states, and
+exposes these as methods.
 Shapes: q, q̇, q̈, τ ``(..., n)``; B, C ``(..., n, n)``; leading axes are a batch.
 Units: rad, m, rad/s, m/s, N·m (revolute) or N (prismatic), kg·m² / kg.
 """
@@ -29,50 +34,69 @@ from typing import Any, Sequence
 import numpy as np
 
 from ._validate import as_float_array, batch_shape, finite_result
-from .dh import Chain
-from .links import LinkInertial, stack_inertials
+from .dh import Tree
+from .links import LinkInertial, stack_parameters
+from .newton_euler import regressor as _regressor
 from .newton_euler import rnea
 
-__all__ = ["ChainModel", "gravity", "velocity_term", "mass_matrix", "coriolis", "forward_dynamics"]
-
-Inertials = tuple[Any, Any, Any]   # (m (n,), r_com (n, 3), I_com (n, 3, 3)) in DH frames
+__all__ = ["ChainModel", "TreeModel", "gravity", "velocity_term", "mass_matrix", "coriolis", "forward_dynamics",
+           "regressor", "solve"]
 
 _NO_GRAVITY = np.zeros(3)
 
 
-def gravity(table: Any, joints: str, inertials: Inertials, g0: Any) -> np.ndarray:
-    """``g(q) = NE(q, 0, 0)`` (..., n): joint forces that hold the chain still under ``g0``."""
+def _cols(A: Any, n: int) -> np.ndarray:
+    """The projection ``A`` (n, m) of the reduced coordinates (identity when None)."""
+    return np.eye(n) if A is None else np.asarray(A)
+
+
+def gravity(table: Any, joints: str, pi: Any, g0: Any, parents: Sequence[int] | None = None,
+            A: Any = None) -> np.ndarray:
+    """``g(q) = NE(q, 0, 0)`` (..., n), or ``Aᵀ g`` (..., m) when ``A`` is given."""
     zero = np.zeros(np.shape(table)[:-1])
-    return rnea(table, joints, zero, zero, *inertials, g0)
+    return rnea(table, joints, zero, zero, pi, g0, parents) @ _cols(A, len(joints))
 
 
-def velocity_term(table: Any, joints: str, qd: Any, inertials: Inertials) -> np.ndarray:
-    """``C(q, q̇) q̇ = NE(q, q̇, 0)`` with gravity off (..., n)."""
-    return rnea(table, joints, qd, np.zeros(np.shape(qd)), *inertials, _NO_GRAVITY)
+def velocity_term(table: Any, joints: str, qd: Any, pi: Any, parents: Sequence[int] | None = None) -> np.ndarray:
+    """``C(q, q̇) q̇ = NE(q, q̇, 0)`` with gravity off (..., n); for the reduced term pass ``A q̄̇``
+    and project with ``A``."""
+    return rnea(table, joints, qd, np.zeros(np.shape(qd)), pi, _NO_GRAVITY, parents)
 
 
-def mass_matrix(table: Any, joints: str, inertials: Inertials) -> np.ndarray:
-    """``B(q)`` (..., n, n), column j = ``NE(q, 0, e_j)`` with gravity off (n calls, batched)."""
-    n = len(joints)
-    tau = rnea(np.asarray(table)[..., None, :, :], joints, np.zeros(n), np.eye(n), *inertials, _NO_GRAVITY)
-    return np.swapaxes(tau, -1, -2)
+def mass_matrix(table: Any, joints: str, pi: Any, parents: Sequence[int] | None = None, A: Any = None) -> np.ndarray:
+    """``B(q)`` (..., n, n), column j = ``NE(q, 0, e_j)`` with gravity off; ``Aᵀ B A`` (..., m, m)
+    when ``A`` is given (column j = ``Aᵀ NE(q, 0, A e_j)``: m calls, batched)."""
+    Ac = _cols(A, len(joints))
+    tau = rnea(np.asarray(table)[..., None, :, :], joints, np.zeros(len(joints)), Ac.T, pi, _NO_GRAVITY, parents)
+    return np.swapaxes(tau @ Ac, -1, -2)
 
 
-def coriolis(table: Any, joints: str, qd: Any, inertials: Inertials) -> np.ndarray:
-    """Christoffel ``C(q, q̇)`` (..., n, n) by polarisation of the velocity term (2n calls)."""
-    n = len(joints)
+def coriolis(table: Any, joints: str, qd: Any, pi: Any, parents: Sequence[int] | None = None,
+             A: Any = None) -> np.ndarray:
+    """Christoffel ``C(q, q̇)`` (..., n, n) by polarisation of the velocity term (2n calls);
+    with ``A`` (n, m) and ``qd`` the reduced q̄̇ (..., m), ``Aᵀ C(q, A q̄̇) A`` (2m calls)."""
+    Ac = _cols(A, len(joints))
+    m = Ac.shape[1]
     qd = np.asarray(qd)[..., None, :]
     tab = np.asarray(table)[..., None, :, :]
-    zero = np.zeros(n)
-    hp = rnea(tab, joints, np.eye(n) + qd, zero, *inertials, _NO_GRAVITY)
-    hm = rnea(tab, joints, np.eye(n) - qd, zero, *inertials, _NO_GRAVITY)
+    zero = np.zeros(len(joints))
+    hp = rnea(tab, joints, (np.eye(m) + qd) @ Ac.T, zero, pi, _NO_GRAVITY, parents) @ Ac
+    hm = rnea(tab, joints, (np.eye(m) - qd) @ Ac.T, zero, pi, _NO_GRAVITY, parents) @ Ac
     return np.swapaxes(hp - hm, -1, -2) / 4
 
 
-def forward_dynamics(table: Any, joints: str, qd: Any, tau: Any, inertials: Inertials, g0: Any) -> np.ndarray:
+def regressor(table: Any, joints: str, qd: Any, qdd: Any, g0: Any, parents: Sequence[int] | None = None,
+              A: Any = None) -> np.ndarray:
+    """The regressor (..., n, 10 n) of :func:`dvrk_model.newton_euler.regressor`, or ``Aᵀ Y`` (..., m, 10 n)."""
+    Y = _regressor(table, joints, qd, qdd, g0, parents)
+    return Y if A is None else np.swapaxes(np.swapaxes(Y, -1, -2) @ np.asarray(A), -1, -2)
+
+
+def forward_dynamics(table: Any, joints: str, qd: Any, tau: Any, pi: Any, g0: Any,
+                     parents: Sequence[int] | None = None) -> np.ndarray:
     """``q̈ = B⁻¹ (τ − C q̇ − g)`` (..., n)."""
-    B = mass_matrix(table, joints, inertials)
-    return solve(B, np.asarray(tau) - rnea(table, joints, qd, np.zeros(np.shape(qd)), *inertials, g0))
+    B = mass_matrix(table, joints, pi, parents)
+    return solve(B, np.asarray(tau) - rnea(table, joints, qd, np.zeros(np.shape(qd)), pi, g0, parents))
 
 
 def solve(B: np.ndarray, rhs: np.ndarray) -> np.ndarray:
@@ -83,20 +107,20 @@ def solve(B: np.ndarray, rhs: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True, eq=False)
-class ChainModel:
-    """A DH chain with link inertials (in DH frames) and gravity ``g0`` (m/s², frame 0).
+class TreeModel:
+    """A DH tree (or chain) with body inertials (in DH frames) and gravity ``g0`` (m/s², frame 0).
 
     Methods take states with any leading batch axes and validate them.
 
     >>> from dvrk_model.dh import Chain, DHRow
     >>> from dvrk_model.links import LinkInertial
     >>> point = LinkInertial(1.0, [0, 0, 0], np.eye(3) * 1e-6)      # near-point mass at O_1
-    >>> pendulum = ChainModel(Chain((DHRow(0, 0, 1.0, 0),)), (point,), g0=[0, -9.81, 0])
+    >>> pendulum = TreeModel(Chain((DHRow(0, 0, 1.0, 0),)), (point,), g0=[0, -9.81, 0])
     >>> float(np.round(pendulum.gravity([0.0])[0], 6))               # m g l at horizontal
     9.81
     """
 
-    chain: Chain
+    chain: Tree
     links: tuple[LinkInertial, ...]
     g0: Any = (0.0, 0.0, 0.0)
 
@@ -108,7 +132,12 @@ class ChainModel:
         g0.flags.writeable = False
         object.__setattr__(self, "links", links)
         object.__setattr__(self, "g0", g0)
-        object.__setattr__(self, "_inertials", stack_inertials(links))
+        object.__setattr__(self, "_pi", stack_parameters(links))
+
+    @property
+    def parameters(self) -> np.ndarray:
+        """The bodies' standard parameters (n, 10) (SPEC §13), in DH frames."""
+        return self._pi
 
     @property
     def n(self) -> int:
@@ -122,48 +151,60 @@ class ChainModel:
     def rnea(self, q: Any, qd: Any, qdd: Any) -> np.ndarray:
         """Inverse dynamics ``τ = B q̈ + C q̇ + g`` (..., n)."""
         s = self._state(q=q, qd=qd, qdd=qdd)
-        tau = rnea(self.chain.table(s["q"]), self.chain.joints, s["qd"], s["qdd"], *self._inertials, self.g0)
-        return finite_result("ChainModel.rnea", tau, **s)
+        tau = rnea(self.chain.table(s["q"]), self.chain.joints, s["qd"], s["qdd"], self._pi, self.g0,
+                   self.chain.parents)
+        return finite_result("TreeModel.rnea", tau, **s)
 
     def gravity(self, q: Any) -> np.ndarray:
         """Gravity term ``g(q)`` (..., n)."""
-        return gravity(self.chain.table(self._state(q=q)["q"]), self.chain.joints, self._inertials, self.g0)
+        return gravity(self.chain.table(self._state(q=q)["q"]), self.chain.joints, self._pi, self.g0, self.chain.parents)
 
     def velocity_term(self, q: Any, qd: Any) -> np.ndarray:
         """Coriolis and centrifugal term ``C(q, q̇) q̇`` (..., n)."""
         s = self._state(q=q, qd=qd)
-        h = velocity_term(self.chain.table(s["q"]), self.chain.joints, s["qd"], self._inertials)
-        return finite_result("ChainModel.velocity_term", h, **s)
+        h = velocity_term(self.chain.table(s["q"]), self.chain.joints, s["qd"], self._pi, self.chain.parents)
+        return finite_result("TreeModel.velocity_term", h, **s)
 
     def mass_matrix(self, q: Any) -> np.ndarray:
         """Joint-space inertia ``B(q)`` (..., n, n), symmetric positive definite."""
-        return mass_matrix(self.chain.table(self._state(q=q)["q"]), self.chain.joints, self._inertials)
+        return mass_matrix(self.chain.table(self._state(q=q)["q"]), self.chain.joints, self._pi, self.chain.parents)
 
     def coriolis(self, q: Any, qd: Any) -> np.ndarray:
         """Christoffel ``C(q, q̇)`` (..., n, n): ``C q̇`` is the velocity term, ``Ḃ − 2C`` is skew."""
         s = self._state(q=q, qd=qd)
-        C = coriolis(self.chain.table(s["q"]), self.chain.joints, s["qd"], self._inertials)
-        return finite_result("ChainModel.coriolis", C, **s)
+        C = coriolis(self.chain.table(s["q"]), self.chain.joints, s["qd"], self._pi, self.chain.parents)
+        return finite_result("TreeModel.coriolis", C, **s)
 
     def forward_dynamics(self, q: Any, qd: Any, tau: Any) -> np.ndarray:
         """Joint accelerations ``q̈ = B⁻¹(τ − C q̇ − g)`` (..., n)."""
         s = self._state(q=q, qd=qd, tau=tau)
         qdd = forward_dynamics(self.chain.table(s["q"]), self.chain.joints, s["qd"], s["tau"],
-                               self._inertials, self.g0)
-        return finite_result("ChainModel.forward_dynamics", qdd, **s)
+                               self._pi, self.g0, self.chain.parents)
+        return finite_result("TreeModel.forward_dynamics", qdd, **s)
 
     def potential_energy(self, q: Any) -> np.ndarray:
         """``U(q) = −Σ m_i g0ᵀ p_Ci`` [J] (..., ), zero when every CoM is at the base origin."""
         frames = self.chain.frames(self._state(q=q)["q"])
-        m, rc, _ = self._inertials
-        pc = (frames[..., 1:, :3, :3] @ rc[..., None])[..., 0] + frames[..., 1:, :3, 3]
-        return -np.einsum("i,...ik,k->...", m, pc, self.g0)
+        m, h = self._pi[:, 0], self._pi[:, 1:4]
+        mpc = (frames[..., 1:, :3, :3] @ h[..., None])[..., 0] + m[:, None] * frames[..., 1:, :3, 3]
+        U = -np.einsum("...ik,k->...", mpc, self.g0)
+        return finite_result("potential_energy", U, q=q)
 
     def kinetic_energy(self, q: Any, qd: Any) -> np.ndarray:
         """``T = ½ q̇ᵀ B(q) q̇`` [J] (..., )."""
         s = self._state(q=q, qd=qd)
         B = self.mass_matrix(s["q"])
-        return 0.5 * np.einsum("...i,...ij,...j->...", s["qd"], B, s["qd"])
+        T = 0.5 * np.einsum("...i,...ij,...j->...", s["qd"], B, s["qd"])
+        return finite_result("kinetic_energy", T, **s)
 
-    def with_links(self, links: Sequence[LinkInertial]) -> "ChainModel":
-        return ChainModel(self.chain, tuple(links), self.g0)
+    def regressor(self, q: Any, qd: Any, qdd: Any) -> np.ndarray:
+        """The regressor ``Y`` (..., n, 10 n): ``rnea(q, qd, qdd) = Y @ parameters.ravel()``."""
+        s = self._state(q=q, qd=qd, qdd=qdd)
+        Y = regressor(self.chain.table(s["q"]), self.chain.joints, s["qd"], s["qdd"], self.g0, self.chain.parents)
+        return finite_result("TreeModel.regressor", Y, **s)
+
+    def with_links(self, links: Sequence[LinkInertial]) -> "TreeModel":
+        return TreeModel(self.chain, tuple(links), self.g0)
+
+
+ChainModel = TreeModel   # the name the serial-chain code and its tests use

@@ -6,6 +6,13 @@ of mass from the origin of its DH frame i, and its inertia tensor ``inertia``
 and ``r_{i,Ci}``). Physical consistency is checked: finite numbers, ``m > 0``,
 a symmetric positive-definite inertia whose principal moments satisfy the
 triangle inequality ``I_a + I_b ≥ I_c`` (any real mass distribution does).
+
+The same body as 10 numbers that enter the dynamics linearly (SPEC §13):
+``π = (m, m c_x, m c_y, m c_z, I_xx, I_xy, I_xz, I_yy, I_yz, I_zz)`` with ``I`` the
+inertia about the frame's *origin*, ``I = I_C + m (cᵀc 𝟙 − c cᵀ)``
+(:attr:`LinkInertial.parameters`, :meth:`LinkInertial.from_parameters`). π is physically
+realisable iff its pseudo-inertia ``J = [[½ tr(I) 𝟙 − I, h], [hᵀ, m]]`` (h = m c) is positive
+definite (Wensing, Kim, Slotine 2017; :func:`pseudo_inertia`, :func:`is_physical`).
 """
 
 from __future__ import annotations
@@ -19,7 +26,8 @@ import numpy as np
 
 from ._validate import as_finite_scalar, as_float_array
 
-__all__ = ["LinkInertial", "cylinder_inertial", "stack_inertials", "default_links", "DEFAULT_LINKS_FILE"]
+__all__ = ["LinkInertial", "cylinder_inertial", "stack_inertials", "stack_parameters", "default_links",
+           "pseudo_inertia", "is_physical", "DEFAULT_LINKS_FILE"]
 
 DEFAULT_LINKS_FILE = "default_links.json"
 _SYM_RTOL = 1e-9     # relative asymmetry accepted in an inertia tensor (rounding in files)
@@ -68,6 +76,32 @@ class LinkInertial:
         object.__setattr__(self, "mass", m)
         object.__setattr__(self, "com", com)
         object.__setattr__(self, "inertia", I)
+
+    @property
+    def parameters(self) -> np.ndarray:
+        """The 10 standard parameters π (SPEC §13): ``(m, m c, I_xx, I_xy, I_xz, I_yy, I_yz, I_zz)``,
+        inertia about the frame origin (kg, kg·m, kg·m²)."""
+        m, c = self.mass, self.com
+        I = self.inertia + m * (float(c @ c) * np.eye(3) - np.outer(c, c))
+        return np.array([m, *(m * c), I[0, 0], I[0, 1], I[0, 2], I[1, 1], I[1, 2], I[2, 2]])
+
+    @classmethod
+    def from_parameters(cls, pi: Any, name: str = "") -> "LinkInertial":
+        """The body with standard parameters ``pi`` (10,); ValueError unless physically consistent.
+
+        >>> link = LinkInertial(2.0, [0.0, 0.0, 0.1], np.diag([0.02, 0.02, 0.01]))
+        >>> back = LinkInertial.from_parameters(link.parameters)
+        >>> bool(np.allclose(back.com, link.com) and np.allclose(back.inertia, link.inertia))
+        True
+        """
+        where = f" of body {name!r}" if name else ""
+        pi = as_float_array(f"parameters{where}", pi, (10,))
+        if not is_physical(pi):
+            raise ValueError(f"parameters{where} are not physically consistent (the pseudo-inertia "
+                             f"[[tr(I)/2 - I, m c], [m cᵀ, m]] must be positive definite); got {pi.tolist()}")
+        m, c = float(pi[0]), pi[1:4] / pi[0]
+        I_O = _sym6(pi[4:10])
+        return cls(m, c, I_O - m * (float(c @ c) * np.eye(3) - np.outer(c, c)), name)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form (JSON/TOML ready)."""
@@ -118,23 +152,58 @@ def cylinder_inertial(mass: float, start: Sequence[float], end: Sequence[float],
     return LinkInertial(m, (p0 + p1) / 2, I, name)
 
 
+def _sym6(I6: Any) -> np.ndarray:
+    xx, xy, xz, yy, yz, zz = I6
+    return np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+
+
+def pseudo_inertia(pi: Any) -> np.ndarray:
+    """The 4×4 pseudo-inertia ``J = [[½ tr(I) 𝟙 − I, h], [hᵀ, m]]`` of π (..., 10) → (..., 4, 4)."""
+    pi = np.asarray(pi, dtype=float)
+    I = np.stack([np.stack([pi[..., 4], pi[..., 5], pi[..., 6]], -1),
+                  np.stack([pi[..., 5], pi[..., 7], pi[..., 8]], -1),
+                  np.stack([pi[..., 6], pi[..., 8], pi[..., 9]], -1)], -2)
+    J = np.zeros(pi.shape[:-1] + (4, 4))
+    J[..., :3, :3] = 0.5 * np.trace(I, axis1=-2, axis2=-1)[..., None, None] * np.eye(3) - I
+    J[..., :3, 3] = J[..., 3, :3] = pi[..., 1:4]
+    J[..., 3, 3] = pi[..., 0]
+    return J
+
+
+def is_physical(pi: Any) -> bool | np.ndarray:
+    """True where the pseudo-inertia of π (..., 10) is positive definite (a realisable body)."""
+    J = pseudo_inertia(pi)
+    ok = np.all(np.isfinite(J), axis=(-2, -1))
+    ev = np.linalg.eigvalsh(np.where(ok[..., None, None], J, 0.0))
+    out = ok & (ev[..., 0] > 0)
+    return bool(out) if out.ndim == 0 else out
+
+
+def stack_parameters(links: Sequence[LinkInertial]) -> np.ndarray:
+    """The standard parameters of ``links`` as an (n, 10) array (for :func:`dvrk_model.newton_euler.rnea`)."""
+    return np.array([l.parameters for l in links])
+
+
 def stack_inertials(links: Sequence[LinkInertial]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(m (n,), r_com (n, 3), I_com (n, 3, 3))`` arrays for :func:`dvrk_model.newton_euler.rnea`."""
     return (np.array([l.mass for l in links]), np.array([l.com for l in links]),
             np.array([l.inertia for l in links]))
 
 
-def default_links() -> tuple[LinkInertial, ...]:
-    """The five default link inertials of SPEC §11, read from the package data.
+def default_links(bodies: str = "dvrk") -> tuple[LinkInertial, ...]:
+    """The default body inertials of the body set ``bodies`` (``"dvrk"`` or ``"notes"``), from the package data.
 
-    The file is written by ``scripts/make_default_links.py`` from the rule of
-    SPEC §11 (uniform cylinders of radius 0.02 m, CAD masses); it records that
-    provenance next to the numbers. The cylinders span the segments of the
-    *default* geometry: an arm of another geometry keeps these inertials unless
-    it is given its own (e.g. from :func:`cylinder_inertial`).
+    The file is written by ``scripts/make_default_links.py`` from the rule of SPEC §11
+    (uniform cylinders of radius 0.02 m, CAD masses); it records that provenance next to
+    the numbers. The cylinders span the segments of the *default* geometry: an arm of
+    another geometry keeps these inertials unless it is given its own (e.g. from
+    :func:`cylinder_inertial`).
     """
     text = resources.files("dvrk_model").joinpath("data", DEFAULT_LINKS_FILE).read_text()
     data = json.loads(text)
+    sets = data["body_sets"]
+    if bodies not in sets:
+        raise ValueError(f"bodies must be one of {sorted(sets)}; got {bodies!r}")
     keys = ("name", "mass", "com", "inertia")   # the file also records each body and its segment
     return tuple(LinkInertial.from_dict({k: d[k] for k in keys}, f"links[{i}]")
-                 for i, d in enumerate(data["links"]))
+                 for i, d in enumerate(sets[bodies]))

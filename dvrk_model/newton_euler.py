@@ -1,37 +1,56 @@
-"""Recursive Newton–Euler inverse dynamics of a standard-DH chain, in the current frame.
+"""Recursive Newton–Euler inverse dynamics of a standard-DH tree, in the current frame, and its regressor.
 
 Source: Siciliano et al., *Robotics: Modelling, Planning and Control*, §7.5
-(eqs. 7.107–7.111 and 7.114); SPEC.md §7. Nothing else lives here: the
-partition of the equations of motion is in :mod:`dvrk_model.dynamics`.
+(eqs. 7.107–7.111 and 7.114); SPEC.md §7 (the chain), §12 (the tree) and §13
+(the linear parameters). Nothing else lives here: the partition of the
+equations of motion is in :mod:`dvrk_model.dynamics`.
 
-Glossary (every vector is expressed in frame i, the frame of link i)
+Glossary (every vector is expressed in frame k, the frame of body k)
 --------------------------------------------------------------------
-``R``       ``R_i^{i-1}``, rotation of frame i in frame i−1 (from ``A_i``)
-``w, wd``   angular velocity ω_i and acceleration ω̇_i of link i
-``pdd``     linear acceleration p̈_i of the origin O_i (gravity folded in: p̈_0 = −g_0)
-``pdc``     linear acceleration p̈_Ci of the centre of mass of link i
-``r_prev``  ``r_{i-1,i}``, from O_{i-1} to O_i: ``(a_i, d_i sin α_i, d_i cos α_i)``
-``r_com``   ``r_{i,Ci}``, from O_i to the centre of mass C_i
-``f, mu``   force f_i exerted on link i by link i−1, and its moment μ_i about O_{i-1}
-``z0``      ``(0, 0, 1)``: the joint axis z_{i-1} in frame i−1; ``Rᵀ z0`` is it in frame i
+``p(k)``    parent of body k (−1: the base, frame 0); parents come first
+``R``       ``R_k^{p(k)}``, rotation of frame k in its parent's frame (from ``A_k``)
+``t``       position of O_k in the parent's frame (translation of ``A_k``)
+``r``       ``r_{p(k),k}`` from O_{p(k)} to O_k, in frame k: ``Rᵀ t = (a_k, d_k sin α_k, d_k cos α_k)``
+``w, wd``   angular velocity ω_k and acceleration ω̇_k of body k
+``pdd``     linear acceleration p̈_k of the origin O_k (gravity folded in: p̈_0 = −g_0)
+``π_k``     the 10 standard parameters of body k (SPEC §13), about O_k, in frame k:
+            ``(m, m c_x, m c_y, m c_z, I_xx, I_xy, I_xz, I_yy, I_yz, I_zz)`` with
+            ``I = I_C + m (cᵀc 𝟙 − c cᵀ)``; ``h = m c`` is the first moment
+``f, n``    force on body k from its parent and moment about O_k (body k and its subtree)
+``z0``      ``(0, 0, 1)``: the joint axis z_{p(k)} in the parent's frame; ``Rᵀ z0`` is it in frame k
+
+Forward (parents first), as SPEC §7 with the parent's state in place of link i−1's.
+Backward (children first), linear in π (SPEC §13)::
+
+    f_k = m p̈_k + ω̇_k × h + ω_k × (ω_k × h)           + Σ_children R_j f_j
+    n_k = I ω̇_k + ω_k × (I ω_k) + h × p̈_k             + Σ_children (R_j n_j + t_j × R_j f_j)
+    τ_k = (Rᵀ z0) · f_k   (prismatic)      τ_k = (Rᵀ z0) · (n_k + r × f_k)   (revolute)
+
+(``n_k + r × f_k`` is SPEC §7's μ_k, the moment about O_{p(k)}; with ``h = m r_{k,Ck}``
+and ``I = Ī + m(…)`` the two forms are equal.) Because every term is linear in π,
+running the same backward pass on the columns of ``∂(f, n)/∂π_k`` instead of on
+(f, n) gives the regressor ``Y`` with ``τ = Y π`` (Atkeson, An, Hollerbach 1986).
 
 Shapes: ``table (..., n, 4)`` of ``(d, θ, a, α)`` at the current q; ``qd, qdd (..., n)``;
-``m (n,)``; ``r_com (n, 3)``; ``I_com (n, 3, 3)`` (about C_i, in frame i);
-``g0 (3,)`` gravity acceleration in frame 0 (m/s², e.g. ``(−9.81, 0, 0)``).
-Leading axes broadcast (a batch of states). Object arrays of SymPy
-expressions are accepted in every argument. SI units: m, rad, kg, N, N·m.
+``pi (n, 10)``; ``g0 (3,)`` gravity acceleration in frame 0 (m/s², e.g. ``(−9.81, 0, 0)``);
+``parents``: n integers, default the chain ``(−1, 0, …, n−2)``. Leading axes broadcast (a
+batch of states). Object arrays of SymPy expressions are accepted in every argument.
+SI units: m, rad, kg, N, N·m.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
 from .dh import dh_transforms
 
-__all__ = ["rnea"]
+__all__ = ["rnea", "regressor", "N_BODY_PARAMETERS", "BODY_PARAMETER_NAMES"]
 
+#: The standard parameters of one body, in SPEC §13's order.
+BODY_PARAMETER_NAMES = ("m", "mx", "my", "mz", "Ixx", "Ixy", "Ixz", "Iyy", "Iyz", "Izz")
+N_BODY_PARAMETERS = len(BODY_PARAMETER_NAMES)
 
 _YZX, _ZXY = np.array([1, 2, 0]), np.array([2, 0, 1])   # cyclic index shifts for the cross product
 
@@ -41,67 +60,139 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a.take(_YZX, -1) * b.take(_ZXY, -1) - a.take(_ZXY, -1) * b.take(_YZX, -1)
 
 
-def _mv(M: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """M v over the last axes (M ``(..., 3, 3)``, v ``(..., 3)``)."""
-    return (M @ v[..., None])[..., 0]
-
-
 def _mtv(M: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Mᵀ v over the last axes."""
+    """Mᵀ v over the last axes (M ``(..., 3, 3)``, v ``(..., 3)``)."""
     return (v[..., None, :] @ M)[..., 0, :]
 
 
-def rnea(table: Any, joints: str, qd: Any, qdd: Any, m: Any, r_com: Any, I_com: Any, g0: Any) -> np.ndarray:
-    """Joint forces τ (..., n) that produce ``qdd`` at ``(q, qd)`` under gravity ``g0``.
+def _skew(v: np.ndarray) -> np.ndarray:
+    """``[v]×`` (..., 3, 3) with ``[v]× u = v × u``."""
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    o = np.zeros_like(x)
+    return np.stack([np.stack([o, -z, y], -1), np.stack([z, o, -x], -1), np.stack([-y, x, o], -1)], -2)
 
-    ``τ = B(q) q̈ + C(q, q̇) q̇ + g(q)`` evaluated by the forward recursion
-    (velocities, accelerations) and the backward recursion (forces, moments),
-    then the projection on the joint axes: ``τ_i = f_iᵀ Rᵀ z0`` (prismatic,
-    N) or ``μ_iᵀ Rᵀ z0`` (revolute, N·m). The configuration q enters through
-    ``table``, the DH table at q (see :meth:`dvrk_model.dh.Chain.table`).
-    Inputs are assumed already validated (the public wrappers do it).
-    """
-    table = np.asarray(table)
+
+def _inertia_map(v: np.ndarray) -> np.ndarray:
+    """``L(v)`` (..., 3, 6) with ``I v = L(v) (I_xx, I_xy, I_xz, I_yy, I_yz, I_zz)``."""
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    o = np.zeros_like(x)
+    return np.stack([np.stack([x, y, z, o, o, o], -1),
+                     np.stack([o, x, o, y, z, o], -1),
+                     np.stack([o, o, x, o, y, z], -1)], -2)
+
+
+def _dtype(*arrays: Any) -> type:
+    return object if any(np.asarray(x).dtype == object for x in arrays) else float
+
+
+def _forward(table: np.ndarray, joints: str, qd: np.ndarray, qdd: np.ndarray, g0: Any,
+             parents: Sequence[int], dt: type) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray],
+                                                         list[np.ndarray]]:
+    """Transforms ``A_k`` and ω_k, ω̇_k, p̈_k of every body (parents first; SPEC §7 forward pass)."""
     A = dh_transforms(table)
-    Rs, n = A[..., :3, :3], len(joints)
-    d, a = table[..., 0], table[..., 2]
-    sin_al, cos_al = A[..., 2, 1], A[..., 2, 2]                        # from Rot_x(α)
-    r_prev = np.stack([a, d * sin_al, d * cos_al], axis=-1)            # (..., n, 3)
-    obj = any(np.asarray(x).dtype == object for x in (table, qd, qdd, m, r_com, I_com, g0))
-    dt = object if obj else float
-    qd, qdd = np.asarray(qd, dtype=dt), np.asarray(qdd, dtype=dt)
-    m, r_com, I_com = np.asarray(m, dtype=dt), np.asarray(r_com, dtype=dt), np.asarray(I_com, dtype=dt)
     batch = np.broadcast_shapes(table.shape[:-2], qd.shape[:-1], qdd.shape[:-1])
     z0 = np.array([0, 0, 1], dtype=dt)
-
-    w = np.zeros(batch + (3,), dtype=dt)                               # ω_0 = 0
-    wd = np.zeros(batch + (3,), dtype=dt)                              # ω̇_0 = 0
-    pdd = np.broadcast_to(-np.asarray(g0, dtype=dt), batch + (3,))     # p̈_0 = −g_0
-    W, WD, PDC = [], [], []
-    for i in range(n):                                                 # forward, i = 1…n
-        R, r, rc = Rs[..., i, :, :], r_prev[..., i, :], r_com[i]
-        qdi, qddi = qd[..., i, None], qdd[..., i, None]
-        if joints[i] == "R":
-            wd = _mtv(R, wd + qddi * z0 + qdi * _cross(w, np.broadcast_to(z0, w.shape)))
-            w = _mtv(R, w + qdi * z0)
+    base = (np.zeros(batch + (3,), dtype=dt), np.zeros(batch + (3,), dtype=dt),
+            np.broadcast_to(-np.asarray(g0, dtype=dt), batch + (3,)))   # ω_0 = ω̇_0 = 0, p̈_0 = −g_0
+    W: list[np.ndarray] = []
+    WD: list[np.ndarray] = []
+    PDD: list[np.ndarray] = []
+    for k, p in enumerate(parents):
+        w, wd, pdd = base if p < 0 else (W[p], WD[p], PDD[p])
+        R = A[..., k, :3, :3]
+        r = _mtv(R, A[..., k, :3, 3])                                   # r_{p,k} in frame k
+        qdk, qddk = qd[..., k, None], qdd[..., k, None]
+        if joints[k] == "R":
+            wd = _mtv(R, wd + qddk * z0 + qdk * _cross(w, np.broadcast_to(z0, w.shape)))
+            w = _mtv(R, w + qdk * z0)
             pdd = _mtv(R, pdd) + _cross(wd, r) + _cross(w, _cross(w, r))
         else:
             w, wd = _mtv(R, w), _mtv(R, wd)
-            pdd = (_mtv(R, pdd + qddi * z0) + 2 * qdi * _cross(w, R[..., 2, :])
+            pdd = (_mtv(R, pdd + qddk * z0) + 2 * qdk * _cross(w, R[..., 2, :])
                    + _cross(wd, r) + _cross(w, _cross(w, r)))
-        pdc = pdd + _cross(wd, rc) + _cross(w, _cross(w, rc))
-        W.append(w), WD.append(wd), PDC.append(pdc)
+        W.append(w), WD.append(wd), PDD.append(pdd)
+    return A, W, WD, PDD
 
-    f = np.zeros(batch + (3,), dtype=dt)                               # f_{n+1} = 0
-    mu = np.zeros(batch + (3,), dtype=dt)                              # μ_{n+1} = 0
-    tau = [None] * n
-    for i in reversed(range(n)):                                       # backward, i = n…1
-        Rn = Rs[..., i + 1, :, :] if i + 1 < n else np.eye(3, dtype=dt)
-        r, rc, Ii, w, wd = r_prev[..., i, :], r_com[i], I_com[i], W[i], WD[i]
-        Rf = _mv(Rn, f)
-        f = Rf + m[i] * PDC[i]
-        mu = (-_cross(f, r + rc) + _mv(Rn, mu) + _cross(Rf, rc)
-              + _mv(Ii, wd) + _cross(w, _mv(Ii, w)))
-        axis = Rs[..., i, 2, :]                                        # Rᵀ z0
-        tau[i] = ((f if joints[i] == "P" else mu) * axis).sum(axis=-1)
-    return np.stack(np.broadcast_arrays(*tau), axis=-1)
+
+def _backward(A: np.ndarray, joints: str, parents: Sequence[int], F: list[np.ndarray],
+              N: list[np.ndarray]) -> list[np.ndarray]:
+    """Children first: add each body's (f, n) (..., 3, P) into its parent's; joint forces τ_k (..., P).
+
+    ``F[k]``, ``N[k]`` hold body k's own force and moment about O_k on entry (P columns:
+    one for τ, the parameters for the regressor); they are accumulated in place.
+    """
+    n = len(parents)
+    tau: list[Any] = [None] * n
+    for k in reversed(range(n)):
+        R, t = A[..., k, :3, :3], A[..., k, :3, 3]
+        axis = A[..., k, 2, :3][..., None]                              # Rᵀ z0 in frame k, (..., 3, 1)
+        if joints[k] == "P":
+            tau[k] = (F[k] * axis).sum(axis=-2)
+        else:
+            r = _mtv(R, t)
+            tau[k] = ((N[k] + _skew(r) @ F[k]) * axis).sum(axis=-2)
+        p = parents[k]
+        if p >= 0:
+            RF = R @ F[k]
+            F[p] = F[p] + RF
+            N[p] = N[p] + R @ N[k] + _skew(t) @ RF
+    return tau
+
+
+def rnea(table: Any, joints: str, qd: Any, qdd: Any, pi: Any, g0: Any,
+         parents: Sequence[int] | None = None) -> np.ndarray:
+    """Joint forces τ (..., n) that produce ``qdd`` at ``(q, qd)`` under gravity ``g0``.
+
+    ``τ = B(q) q̈ + C(q, q̇) q̇ + g(q)`` of the tree evaluated by the forward recursion
+    (velocities, accelerations, parents first) and the backward recursion (forces,
+    moments, children first), then the projection on the joint axes (N for a
+    prismatic joint, N·m for a revolute one). The configuration q enters through
+    ``table``, the DH table at q (see :meth:`dvrk_model.dh.Tree.table`); ``pi`` (n, 10)
+    holds each body's standard parameters. Inputs are assumed already validated.
+    """
+    table = np.asarray(table)
+    parents = tuple(range(-1, len(joints) - 1)) if parents is None else tuple(parents)
+    dt = _dtype(table, qd, qdd, pi, g0)
+    qd, qdd, pi = np.asarray(qd, dtype=dt), np.asarray(qdd, dtype=dt), np.asarray(pi, dtype=dt)
+    A, W, WD, PDD = _forward(table, joints, qd, qdd, g0, parents, dt)
+    F, N = [], []
+    for k, (w, wd, pdd) in enumerate(zip(W, WD, PDD)):
+        m, h, I6 = pi[k, 0], pi[k, 1:4], pi[k, 4:10]
+        F.append((m * pdd + _cross(wd, h) + _cross(w, _cross(w, h)))[..., None])
+        Iw = (_inertia_map(w) @ I6[..., None])[..., 0]
+        Iwd = (_inertia_map(wd) @ I6[..., None])[..., 0]
+        N.append((Iwd + _cross(w, Iw) + _cross(h, pdd))[..., None])
+    tau = _backward(A, joints, parents, F, N)
+    return np.stack(np.broadcast_arrays(*[t[..., 0] for t in tau]), axis=-1)
+
+
+def regressor(table: Any, joints: str, qd: Any, qdd: Any, g0: Any,
+              parents: Sequence[int] | None = None) -> np.ndarray:
+    """The regressor ``Y`` (..., n, 10 n) with ``rnea(…, pi, g0) = Y @ pi.ravel()``.
+
+    Column block k (10 columns) is ``∂τ/∂π_k``: body k's force and moment are linear
+    in π_k (``f = [p̈, [ω̇]× + [ω]×[ω]×, 0] π_k``, ``n = [0, −[p̈]×, L(ω̇) + [ω]× L(ω)] π_k``
+    with ``I v = L(v) I6``), and the backward pass carries these columns up the tree
+    exactly as it carries (f, n) in :func:`rnea`. Independent of π by construction.
+    """
+    table = np.asarray(table)
+    n = len(joints)
+    parents = tuple(range(-1, n - 1)) if parents is None else tuple(parents)
+    dt = _dtype(table, qd, qdd, g0)
+    qd, qdd = np.asarray(qd, dtype=dt), np.asarray(qdd, dtype=dt)
+    A, W, WD, PDD = _forward(table, joints, qd, qdd, g0, parents, dt)
+    batch = W[0].shape[:-1]
+    P = N_BODY_PARAMETERS * n
+    F, N = [], []
+    for k, (w, wd, pdd) in enumerate(zip(W, WD, PDD)):
+        Fk = np.zeros(batch + (3, P), dtype=dt)
+        Nk = np.zeros(batch + (3, P), dtype=dt)
+        c = N_BODY_PARAMETERS * k
+        Sw = _skew(w)
+        Fk[..., :, c] = pdd
+        Fk[..., :, c + 1:c + 4] = _skew(wd) + Sw @ Sw
+        Nk[..., :, c + 1:c + 4] = -_skew(pdd)
+        Nk[..., :, c + 4:c + 10] = _inertia_map(wd) + Sw @ _inertia_map(w)
+        F.append(Fk), N.append(Nk)
+    tau = _backward(A, joints, parents, F, N)
+    return np.stack(np.broadcast_arrays(*tau), axis=-2)

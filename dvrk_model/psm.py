@@ -1,24 +1,30 @@
-"""The da Vinci Patient Side Manipulator without its wrist: geometry, RCM constraints, home offsets.
+"""The da Vinci Patient Side Manipulator without its wrist: a tree of bodies driven by three joints.
 
-Source: SPEC.md §2–§6, §8 and §11 (the class notes' "Kinematics of da Vinci's
-links" and "Relation with the reduced links formulation").
+Source: SPEC.md §2–§6, §8, §11–§13 (the class notes' "Kinematics of da Vinci's
+links" and "Relation with the reduced links formulation", and the real arm's tree).
 
 Coordinates
 -----------
-``q = (θ1, θ2, θ3, θ4, d5)``   the five DH joint variables of the serial chain (SPEC §3);
-``q̄ = (q̄1, q̄2, q̄3)``          the user-facing coordinates, zero at the home pose:
-                              outer yaw [rad], outer pitch [rad], insertion past the RCM [m].
+``q̄ = (q̄1, q̄2, q̄3)``   the actuated coordinates, zero at the home pose: yaw [rad],
+                        pitch [rad], insertion past the RCM [m] (:data:`~dvrk_model.model.ACTUATED`);
+``q = A q̄ + c``          the n joint variables of the bodies (:mod:`dvrk_model.model`, the one
+                        definition of the arm; the first five are SPEC §3's ``(θ1, θ2, θ3, θ4, d5)``).
 
-The parallelogram couples joints 2–4 (SPEC §4) and the home offsets (SPEC §5)
-make the map affine, ``q = φ(q̄) = A q̄ + c``. Frame 0 has its origin at the remote
-centre of motion (RCM) and ``z_0`` along the yaw axis; frame 5 is the tool tip,
-with ``z_5`` along the tool shaft. At home (q̄ = 0) the tool axis is ``−x_0`` and
-the tip is at the RCM. Units: m, rad, kg, N, N·m.
+Frame 0 has its origin at the remote centre of motion (RCM) and ``z_0`` along the yaw
+axis; frame 5 (of body ``insertion``) is the tool tip, with ``z_5`` along the tool shaft.
+At home (q̄ = 0) the tool axis is ``−x_0`` and the tip is at the RCM. Units: m, rad, kg,
+N, N·m. The dVRK's own joint values and base frame: :mod:`dvrk_model.dvrk`.
 
-Dynamics are those of the five serial links reduced by virtual work
-(SPEC §8): ``τ̄ = Aᵀ τ(φ(q̄), A q̄̇, A q̄̈)``, ``B̄ = Aᵀ B A``, ``C̄ = Aᵀ C A``,
-``ḡ = Aᵀ g``. Gravity ``g0`` is the gravity acceleration in frame 0 (default
-``(−9.81, 0, 0)`` m/s²: at home the tool points straight down).
+Dynamics (SPEC §8, §12, §13) are those of every body of the tree reduced by virtual
+work: ``τ̄ = Aᵀ τ(A q̄ + c, A q̄̇, A q̄̈)``, ``B̄ = Aᵀ B A``, ``C̄ = Aᵀ C A``, ``ḡ = Aᵀ g``
+(:meth:`PSM.rnea` and friends: rigid body only). What the motors supply adds each
+actuated joint's rotor inertia and friction (:class:`Actuation`)::
+
+    actuator_forces = τ̄ + I_a q̄̈ + f_c sign(q̄̇) + f_v q̄̇ + f_o
+
+and everything is linear in the parameters: ``actuator_forces = regressor @ parameters``.
+Gravity ``g0`` is the gravity acceleration in frame 0 (default ``(−9.81, 0, 0)`` m/s²:
+at home the tool points straight down).
 """
 
 from __future__ import annotations
@@ -29,14 +35,19 @@ from typing import Any, Sequence
 import numpy as np
 
 from ._validate import as_finite_scalar, as_float_array, batch_shape, finite_result
-from .dh import Chain, DHRow, frame_jacobian
-from .dynamics import ChainModel, solve
-from .fast import select_backend
-from .links import LinkInertial, default_links
+from .dh import Chain, DHRow, Tree, frame_jacobian
+from .dynamics import TreeModel
+from .links import LinkInertial, default_links, is_physical
+from .model import (ACTUATED, BODY_SETS, EFFORT_UNITS, N_ACTUATED, N_CHAIN, TOOL_BODY, UNITS, Body, coupling_matrix,
+                    offsets, psm_bodies)
+from .newton_euler import BODY_PARAMETER_NAMES, N_BODY_PARAMETERS
 
-__all__ = ["Geometry", "JointLimits", "PSM", "DEFAULT_G0", "DEFAULT_LIMITS", "POLAR_CHAIN"]
+__all__ = ["Geometry", "JointLimits", "Actuation", "PSM", "DEFAULT_G0", "DEFAULT_LIMITS", "POLAR_CHAIN",
+           "ACTUATION_TERMS"]
 
 DEFAULT_G0 = (-9.81, 0.0, 0.0)
+#: The actuation parameters of each actuated joint, in the order of :attr:`PSM.parameters`.
+ACTUATION_TERMS = ("coulomb", "viscous", "offset", "armature")
 
 
 @dataclass(frozen=True)
@@ -44,8 +55,8 @@ class Geometry:
     """The four parameters of the arm (SPEC §2), defaults of SPEC §11.
 
     ``b`` [m] short side of the parallelogram (P1P2, P3P0); ``e`` [m] long side
-    (P0P1, P2P3); ``sigma`` [rad] pitch-pivot offset angle; ``gamma`` [rad] angle
-    of the tool-holder triangle P3 P4 P0 (|P3P4| = b sin γ, |P4P0| = b cos γ).
+    (P0P1, P2P3); ``sigma`` [rad] in-plane pitch-pivot offset angle (0 on the dVRK: SPEC §11);
+    ``gamma`` [rad] angle of the tool-holder triangle P3 P4 P0 (|P3P4| = b sin γ, |P4P0| = b cos γ).
 
     >>> Geometry().b
     0.15
@@ -57,7 +68,7 @@ class Geometry:
 
     b: float = 0.150
     e: float = 0.516
-    sigma: float = 0.0568
+    sigma: float = 0.0
     gamma: float = 0.2706
 
     def __post_init__(self) -> None:
@@ -73,35 +84,102 @@ class Geometry:
 
 @dataclass(frozen=True, eq=False)
 class JointLimits:
-    """Position limits (home coordinates q̄) and effort limits of the three actuated joints.
+    """Position limits (home coordinates q̄) and effort limits of the actuated joints.
 
     ``lower``, ``upper``: rad, rad, m. ``effort``: N·m, N·m, N. Defaults: the dVRK
-    Classic PSM (sawIntuitiveResearchKit ``PSM.json``, SPEC §11).
+    Classic PSM (sawIntuitiveResearchKit ``PSM.json``, SPEC §11) passed through the dVRK's
+    joint map for the Large Needle Driver (:mod:`dvrk_model.dvrk`): insertion
+    [0, 0.24] m of the dVRK is [−0.0156, 0.2244] m past the RCM.
     """
 
-    lower: np.ndarray = field(default_factory=lambda: np.array([-1.588, -0.925, 0.0]))
-    upper: np.ndarray = field(default_factory=lambda: np.array([1.588, 0.925, 0.24]))
-    effort: np.ndarray = field(default_factory=lambda: np.array([3.316, 3.316, 9.878]))
-    names: tuple[str, str, str] = ("outer_yaw", "outer_pitch", "outer_insertion")
+    lower: np.ndarray = field(default_factory=lambda: np.array([-1.588, -0.925025, -0.0156]))
+    upper: np.ndarray = field(default_factory=lambda: np.array([1.588, 0.925025, 0.2244]))
+    effort: np.ndarray = field(default_factory=lambda: np.array([3.316101, 3.316101, 9.877926]))
+    names: tuple[str, ...] = ACTUATED
 
     def __post_init__(self) -> None:
         for name in ("lower", "upper", "effort"):
-            arr = as_float_array(f"JointLimits.{name}", getattr(self, name), (3,)).copy()
+            arr = as_float_array(f"JointLimits.{name}", getattr(self, name), (N_ACTUATED,)).copy()
             arr.flags.writeable = False
             object.__setattr__(self, name, arr)
+        names = tuple(self.names)
+        if len(names) != N_ACTUATED or not all(isinstance(n, str) and n for n in names):
+            raise ValueError(f"JointLimits.names must be {N_ACTUATED} non-empty strings; got {self.names!r}")
+        object.__setattr__(self, "names", names)
         bad = np.flatnonzero(self.lower > self.upper)
         if bad.size:
             i = int(bad[0])
-            raise ValueError(f"JointLimits: lower[{i}] = {self.lower[i]} exceeds upper[{i}] = {self.upper[i]} ({self.names[i]})")
+            raise ValueError(f"JointLimits: lower[{i}] = {self.lower[i]} exceeds upper[{i}] = {self.upper[i]} ({self.names[i]!r})")
         if np.any(self.effort <= 0):
             raise ValueError(f"JointLimits.effort must be > 0; got {self.effort.tolist()}")
 
     def __str__(self) -> str:
-        units = ("rad", "rad", "m")
-        eu = ("N·m", "N·m", "N")
         return "\n".join(
             f"{n}: [{lo:g}, {hi:g}] {u}, effort {ef:g} {e}"
-            for n, lo, hi, u, ef, e in zip(self.names, self.lower, self.upper, units, self.effort, eu))
+            for n, lo, hi, u, ef, e in zip(self.names, self.lower, self.upper, UNITS, self.effort, EFFORT_UNITS))
+
+
+@dataclass(frozen=True, eq=False)
+class Actuation:
+    """Rotor inertia and friction of each actuated joint, in home coordinates (SPEC §13).
+
+    Per joint j the motor supplies, on top of the rigid-body force τ̄_j,
+    ``armature_j q̄̈_j + coulomb_j sign(q̄̇_j) + viscous_j q̄̇_j + offset_j``. Units per joint:
+    ``coulomb`` and ``offset`` N·m, N·m, N; ``viscous`` N·m·s/rad, N·m·s/rad, N·s/m;
+    ``armature`` kg·m², kg·m², kg. ``coulomb``, ``viscous``, ``armature`` ≥ 0. Zero by default.
+    ``sign(0) = 0``: at exactly zero velocity the Coulomb term is zero (no stiction model).
+    """
+
+    coulomb: np.ndarray = field(default_factory=lambda: np.zeros(N_ACTUATED))
+    viscous: np.ndarray = field(default_factory=lambda: np.zeros(N_ACTUATED))
+    offset: np.ndarray = field(default_factory=lambda: np.zeros(N_ACTUATED))
+    armature: np.ndarray = field(default_factory=lambda: np.zeros(N_ACTUATED))
+
+    def __post_init__(self) -> None:
+        for name in ACTUATION_TERMS:
+            arr = as_float_array(f"Actuation.{name}", getattr(self, name), (N_ACTUATED,)).copy()
+            if name != "offset" and np.any(arr < 0):
+                j = int(np.flatnonzero(arr < 0)[0])
+                raise ValueError(f"Actuation.{name}[{j}] ({ACTUATED[j]}) must be >= 0; got {arr[j]}")
+            arr.flags.writeable = False
+            object.__setattr__(self, name, arr)
+
+    @property
+    def parameters(self) -> np.ndarray:
+        """The 4 × 3 numbers in :attr:`PSM.parameters` order: per joint (coulomb, viscous, offset, armature)."""
+        return np.stack([getattr(self, t) for t in ACTUATION_TERMS], axis=-1).ravel()
+
+    @classmethod
+    def from_parameters(cls, p: Any) -> "Actuation":
+        p = as_float_array("actuation parameters", p, (N_ACTUATED * len(ACTUATION_TERMS),)).reshape(N_ACTUATED, -1)
+        return cls(*(p[:, i] for i in range(len(ACTUATION_TERMS))))
+
+    @property
+    def is_zero(self) -> bool:
+        return not np.any(self.parameters)
+
+    def forces(self, qbar_d: np.ndarray, qbar_dd: np.ndarray) -> np.ndarray:
+        """``I_a q̄̈ + f_c sign(q̄̇) + f_v q̄̇ + f_o`` (..., 3)."""
+        return self.armature * qbar_dd + self.friction(qbar_d)
+
+    def friction(self, qbar_d: np.ndarray) -> np.ndarray:
+        """``f_c sign(q̄̇) + f_v q̄̇ + f_o`` (..., 3)."""
+        return self.coulomb * np.sign(qbar_d) + self.viscous * qbar_d + self.offset
+
+    def dissipation(self, qbar_d: np.ndarray) -> np.ndarray:
+        """Power that Coulomb and viscous friction take out of the arm, ``Σ (f_c |q̄̇| + f_v q̄̇²)`` [W] (...,)."""
+        return np.sum(self.coulomb * np.abs(qbar_d) + self.viscous * qbar_d**2, axis=-1)
+
+
+def actuation_regressor(qbar_d: np.ndarray, qbar_dd: np.ndarray) -> np.ndarray:
+    """The columns (..., 3, 12) of the actuation parameters: joint j's block is
+    ``e_j (sign q̄̇_j, q̄̇_j, 1, q̄̈_j)`` (:data:`ACTUATION_TERMS` order)."""
+    batch = np.broadcast_shapes(qbar_d.shape[:-1], qbar_dd.shape[:-1])
+    terms = np.stack(np.broadcast_arrays(np.sign(qbar_d), qbar_d, np.ones_like(qbar_d), qbar_dd), axis=-1)
+    out = np.zeros(batch + (N_ACTUATED, N_ACTUATED, len(ACTUATION_TERMS)))
+    j = np.arange(N_ACTUATED)
+    out[..., j, j, :] = np.broadcast_to(terms, batch + terms.shape[-2:])
+    return out.reshape(batch + (N_ACTUATED, -1))
 
 
 DEFAULT_LIMITS = JointLimits()
@@ -111,87 +189,126 @@ POLAR_CHAIN = Chain((DHRow(0, np.pi, 0, np.pi / 2, "R"),
                      DHRow(0, np.pi / 2, 0, np.pi / 2, "R"),
                      DHRow(0, 0, 0, 0, "P")))
 
-# q = A q̄ + c (SPEC §5); A is the same for every geometry.
-_A = np.array([[1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 1, 0], [0, 0, 1]], dtype=float)
-_A.flags.writeable = False
-
-
-def full_chain(geometry: Geometry) -> Chain:
-    """The five-joint serial DH chain of SPEC §3 (constant parts; q = (θ1…θ4, d5) added)."""
-    b, e, s, g = geometry.b, geometry.e, geometry.sigma, geometry.gamma
-    return Chain((DHRow(-e * np.cos(s), 0, e * np.sin(s), np.pi / 2, "R"),
-                  DHRow(0, 0, b, 0, "R"),
-                  DHRow(0, 0, e, 0, "R"),
-                  DHRow(0, 0, b * np.sin(g), np.pi / 2, "R"),
-                  DHRow(0, 0, 0, 0, "P")))
-
-
 class PSM:
-    """The PSM without wrist: kinematics and reduced dynamics in home coordinates q̄.
+    """The PSM without wrist: kinematics and reduced dynamics of its tree of bodies in home coordinates q̄.
 
     Parameters
     ----------
-    geometry : :class:`Geometry` (default: SPEC §11).
-    links : five :class:`~dvrk_model.links.LinkInertial`, one per DH link, each in
-        its DH frame (default: SPEC §11, :func:`~dvrk_model.links.default_links`, computed
-        for the default geometry — pass your own with another geometry).
+    geometry : :class:`Geometry` (default: SPEC §11, σ = 0).
+    links : one :class:`~dvrk_model.links.LinkInertial` per body, each in its DH frame
+        (default: :func:`~dvrk_model.links.default_links` of the body set, representative
+        cylinders for the default geometry — pass your own with another geometry).
     g0 : gravity acceleration (3,) in frame 0, m/s² (default ``(−9.81, 0, 0)``).
-    limits : :class:`JointLimits` (default: dVRK Classic PSM).
-    backend : how the dynamics methods evaluate: ``"newton-euler"``, the hand-written
-        recursion (the reference); ``"generated"``, the closed forms generated from it
-        (:class:`dvrk_model.codegen.GeneratedDynamics`; equal to ~1e-12, ~40× faster on one
-        state, 10–100× on a batch); ``"auto"`` (default), ``"generated"`` when the generated
-        module is installed, else ``"newton-euler"``. The dispatch: :mod:`dvrk_model.fast`.
+    limits : :class:`JointLimits` (default: the dVRK Classic PSM with the Large Needle Driver).
+    bodies : ``"dvrk"`` (default: the real mechanism's eight bodies), ``"notes"`` (the notes'
+        five-link chain alone) or a sequence of :class:`~dvrk_model.model.Body` whose first five
+        are the notes' chain for ``geometry`` (:func:`~dvrk_model.model.psm_bodies`).
+    actuation : :class:`Actuation`, friction and rotor inertia per actuated joint (default none).
+    backend : how the dynamics are evaluated (:mod:`dvrk_model.backends`): ``"newton-euler"``,
+        the hand-written recursion (the reference); ``"generated"``, the closed forms generated
+        from it (:mod:`dvrk_model.codegen`); ``"auto"`` (default), ``"generated"`` when it
+        is installed and covers this tree, else ``"newton-euler"`` (:attr:`backend` says which).
 
-    States: ``qbar``, ``qbar_d``, ``qbar_dd``, ``tau`` have shape ``(3,)``, or
-    ``(..., 3)`` for a batch. The model is immutable; derive a new one with
-    different parameters through the constructor.
+    States: ``qbar``, ``qbar_d``, ``qbar_dd``, ``tau`` have shape ``(3,)``, or ``(..., 3)`` for a
+    batch; leading axes broadcast. The model is immutable (:meth:`with_parameters`,
+    :meth:`with_backend` derive new ones).
 
     >>> arm = PSM()
     >>> T = arm.fk([0.0, 0.0, 0.1])              # 0.1 m past the RCM, at home angles
     >>> np.round(T[:3, 3], 12) + 0.0              # tool tip along −x0
     array([-0.1,  0. ,  0. ])
-    >>> m5 = arm.links[4].mass                   # at home the shaft hangs along gravity:
-    >>> bool(np.isclose(arm.gravity([0, 0, 0])[2], -m5 * 9.81, rtol=1e-12))   # hold it with −m5 g
+    >>> notes = PSM(bodies="notes")
+    >>> m5 = notes.links[4].mass                 # at home the shaft hangs along gravity:
+    >>> bool(np.isclose(notes.gravity([0, 0, 0])[2], -m5 * 9.81, rtol=1e-12))   # hold it with −m5 g
     True
     """
 
     def __init__(self, geometry: Geometry | None = None, links: Sequence[LinkInertial] | None = None,
-                 g0: Any = DEFAULT_G0, limits: JointLimits | None = None, *, backend: str = "auto") -> None:
+                 g0: Any = DEFAULT_G0, limits: JointLimits | None = None, *, bodies: Any = "dvrk",
+                 actuation: Actuation | None = None, backend: str = "auto") -> None:
         self.geometry = Geometry() if geometry is None else geometry
         if not isinstance(self.geometry, Geometry):
             raise ValueError(f"geometry must be a dvrk_model.Geometry; got {type(geometry).__name__}")
         self.limits = DEFAULT_LIMITS if limits is None else limits
         if not isinstance(self.limits, JointLimits):
             raise ValueError(f"limits must be a dvrk_model.JointLimits; got {type(limits).__name__}")
-        links = default_links() if links is None else tuple(links)
-        if len(links) != 5:
-            raise ValueError(f"links must be 5 LinkInertial objects (DH links 1…5); got {len(links)}")
+        self.actuation = Actuation() if actuation is None else actuation
+        if not isinstance(self.actuation, Actuation):
+            raise ValueError(f"actuation must be a dvrk_model.Actuation; got {type(actuation).__name__}")
+        self.bodies = self._bodies(bodies)
+        self.body_set = bodies if isinstance(bodies, str) else "custom"
+        n = len(self.bodies)
+        if links is None:
+            if self.body_set == "custom":
+                raise ValueError("links must be given for a custom body tree (one LinkInertial per body)")
+            links = default_links(self.body_set)
+        links = tuple(links)
+        if len(links) != n:
+            raise ValueError(f"links must be {n} LinkInertial objects (one per body: "
+                             f"{', '.join(b.name for b in self.bodies)}); got {len(links)}")
         for i, link in enumerate(links):
             if not isinstance(link, LinkInertial):
                 raise ValueError(f"links[{i}] must be a dvrk_model.LinkInertial; got {type(link).__name__}")
-        self.full = ChainModel(full_chain(self.geometry), links, g0)
-        g = self.geometry
-        self._c = np.array([np.pi, np.pi + g.gamma, g.sigma - g.gamma - np.pi / 2, -g.sigma, g.b * np.cos(g.gamma)])
-        self._c.flags.writeable = False
-        self._fast = select_backend(self, backend)     # a GeneratedDynamics, or None: Newton–Euler
+        tree = Tree(tuple(DHRow(b.d, b.theta, b.a, b.alpha, b.joint) for b in self.bodies),
+                    tuple(b.parent for b in self.bodies))
+        self.full = TreeModel(tree, links, g0)
+        self._A = coupling_matrix(self.bodies)
+        self._c = offsets(self.bodies)
+        self._A.flags.writeable = self._c.flags.writeable = False
+        self._chain = Chain(tree.rows[:N_CHAIN])
+        from .backends import select     # the evaluators import this module
+        self._ev = select(self, backend)
+
+    def _bodies(self, bodies: Any) -> tuple[Body, ...]:
+        if isinstance(bodies, str):
+            return psm_bodies(self.geometry, bodies)
+        try:
+            out = tuple(bodies)
+        except TypeError:
+            raise ValueError(f"bodies must be one of {', '.join(map(repr, BODY_SETS))} or a sequence of Body; "
+                             f"got {bodies!r}") from None
+        if not all(isinstance(b, Body) for b in out):
+            raise ValueError("bodies must be a sequence of dvrk_model.model.Body")
+        notes = psm_bodies(self.geometry, "notes")
+        if out[:N_CHAIN] != notes:
+            raise ValueError(f"the first {N_CHAIN} bodies must be the notes' chain for this geometry "
+                             "(dvrk_model.model.psm_bodies(geometry, 'notes')); extra bodies hang off it")
+        names = [b.name for b in out]
+        if len(set(names)) != len(names):
+            raise ValueError(f"body names must be unique; got {names}")
+        for k, b in enumerate(out):
+            if not -1 <= b.parent < k:
+                raise ValueError(f"body {k} ({b.name!r}): parent must be in -1…{k - 1} (parents first); got {b.parent}")
+        return out
 
     def __repr__(self) -> str:
-        return f"PSM({self.geometry!r}, g0={self.g0.tolist()})"
+        return f"PSM({self.geometry!r}, bodies={self.body_set!r}, g0={self.g0.tolist()}, backend={self.backend!r})"
+
+    def _replace(self, **kw: Any) -> "PSM":
+        args = dict(geometry=self.geometry, links=self.links, g0=self.g0, limits=self.limits,
+                    bodies=self.body_set if self.body_set != "custom" else self.bodies,
+                    actuation=self.actuation, backend=self.backend)
+        args.update(kw)
+        return PSM(**args)
 
     def with_backend(self, backend: str) -> "PSM":
-        """The same arm (geometry, links, g0, limits) with its dynamics evaluated by ``backend``."""
-        return PSM(self.geometry, self.links, self.g0, self.limits, backend=backend)
+        """The same arm (geometry, bodies, parameters, g0, limits) with its dynamics evaluated by ``backend``."""
+        return self._replace(backend=backend)
 
     # ---- parameters -------------------------------------------------------------------------
     @property
     def backend(self) -> str:
         """``"generated"`` or ``"newton-euler"``: what the dynamics methods evaluate (see the constructor)."""
-        return "newton-euler" if self._fast is None else "generated"
+        return self._ev.name
+
+    @property
+    def n(self) -> int:
+        """Number of bodies (= tree joints) n."""
+        return len(self.bodies)
 
     @property
     def links(self) -> tuple[LinkInertial, ...]:
-        """The five link inertials, each in its DH frame."""
+        """The body inertials, one per body, each in its DH frame."""
         return self.full.links
 
     @property
@@ -201,53 +318,85 @@ class PSM:
 
     @property
     def A(self) -> np.ndarray:
-        """Constant 5×3 matrix of ``q = A q̄ + c`` (SPEC §5); also ``q̇ = A q̄̇``."""
-        return _A
+        """Constant n×3 matrix of ``q = A q̄ + c`` (SPEC §5, §12); also ``q̇ = A q̄̇``."""
+        return self._A
 
     @property
     def c(self) -> np.ndarray:
-        """Offset (5,) of ``q = A q̄ + c``: ``(π, π + γ, σ − γ − π/2, −σ, b cos γ)``."""
+        """Offset (n,) of ``q = A q̄ + c``; the first five: ``(π, π + γ, σ − γ − π/2, −σ, b cos γ)``."""
         return self._c
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        """Names of :attr:`parameters` (p,): ``body.m, body.mx, …, body.Izz`` per body (SPEC §13, about
+        the body frame's origin), then ``joint.coulomb, joint.viscous, joint.offset, joint.armature``."""
+        return (tuple(f"{b.name}.{k}" for b in self.bodies for k in BODY_PARAMETER_NAMES)
+                + tuple(f"{j}.{t}" for j in ACTUATED for t in ACTUATION_TERMS))
+
+    @property
+    def parameters(self) -> np.ndarray:
+        """The p = 10 n + 12 parameters in which the dynamics are linear, :attr:`parameter_names` order.
+
+        SI units: kg, kg·m, kg·m²; N·m (N), N·m·s/rad (N·s/m), N·m (N), kg·m² (kg).
+        """
+        return np.concatenate([self.full.parameters.ravel(), self.actuation.parameters])
+
+    def with_parameters(self, parameters: Any) -> "PSM":
+        """The same arm with other :attr:`parameters` (p,); ValueError unless every body is physically
+        consistent (pseudo-inertia positive definite) and coulomb, viscous, armature ≥ 0."""
+        p = as_float_array("parameters", parameters, (len(self.parameter_names),))
+        nb = N_BODY_PARAMETERS * self.n
+        pi = p[:nb].reshape(self.n, N_BODY_PARAMETERS)
+        bad = [b.name for b, ok in zip(self.bodies, np.atleast_1d(is_physical(pi))) if not ok]
+        if bad:
+            raise ValueError(f"parameters: bodies {bad} are not physically consistent (pseudo-inertia must be "
+                             "positive definite: m > 0, inertia about the CoM positive definite, triangle inequality)")
+        links = tuple(LinkInertial.from_parameters(pi[k], b.name) for k, b in enumerate(self.bodies))
+        return self._replace(links=links, actuation=Actuation.from_parameters(p[nb:]))
 
     # ---- kinematics -------------------------------------------------------------------------
     def _qbar(self, qbar: Any, name: str = "qbar") -> np.ndarray:
-        return as_float_array(name, qbar, (3,), batch=True)
+        return as_float_array(name, qbar, (N_ACTUATED,), batch=True)
 
     def joint_map(self, qbar: Any) -> np.ndarray:
-        """The five DH joint variables ``q = A q̄ + c`` (..., 5): θ1…θ4 [rad], d5 [m]."""
-        return self._qbar(qbar) @ _A.T + self._c
+        """The n joint variables ``q = A q̄ + c`` (..., n): θ [rad] or d [m] of each body."""
+        return self._qbar(qbar) @ self._A.T + self._c
 
     def dh_rows(self, qbar: Any) -> np.ndarray:
-        """DH table (..., 5, 4) of ``(d, θ, a, α)`` at q̄, constraints and offsets applied (SPEC §4)."""
+        """DH table (..., n, 4) of ``(d, θ, a, α)`` of every body at q̄ (constraints and offsets applied)."""
         return self.full.chain.table(self.joint_map(qbar))
 
-    def frames(self, qbar: Any) -> np.ndarray:
-        """DH frames ``T_0^i``, i = 0…5 (..., 6, 4, 4), in frame 0 (origin at the RCM)."""
+    def body_frames(self, qbar: Any) -> np.ndarray:
+        """Frames of frame 0 and every body (..., n + 1, 4, 4), in frame 0 (origin at the RCM)."""
         return self.full.chain.frames(self.joint_map(qbar))
+
+    def frames(self, qbar: Any) -> np.ndarray:
+        """The notes' DH frames ``T_0^i``, i = 0…5 (..., 6, 4, 4), in frame 0 (origin at the RCM)."""
+        return self.body_frames(qbar)[..., :N_CHAIN + 1, :, :]
 
     def fk(self, qbar: Any) -> np.ndarray:
         """Tool frame ``T_0^5`` (..., 4, 4): tip position [m] and shaft axis ``z_5``, in frame 0."""
-        return self.frames(qbar)[..., 5, :, :]
+        return self.body_frames(qbar)[..., TOOL_BODY + 1, :, :]
 
     def polar_fk(self, qbar: Any) -> np.ndarray:
         """Tool frame ``T_0^3`` of the polar R-R-P equivalent (SPEC §6) (..., 4, 4); equals :meth:`fk`."""
         return POLAR_CHAIN.fk(self._qbar(qbar))
 
     def jacobian(self, qbar: Any) -> np.ndarray:
-        """Geometric Jacobian (..., 6, 3) of the tool frame w.r.t. q̄: ``J_full(φ(q̄)) A``.
+        """Geometric Jacobian (..., 6, 3) of the tool frame w.r.t. q̄: ``J_chain(q) A_chain``.
 
         Rows: linear velocity of the tool tip, then angular velocity, in frame 0.
         """
-        Jf = frame_jacobian(self.frames(qbar), self.full.chain.joints, 5)
-        return Jf @ _A
+        Jf = frame_jacobian(self.frames(qbar), self._chain.joints, TOOL_BODY + 1)
+        return Jf @ self._A[:N_CHAIN]
 
     def rcm(self, qbar: Any) -> np.ndarray:
         """The point ``p_4 + (b cos γ) z_4`` (..., 3), in frame 0: the RCM, so always ≈ 0."""
-        T4 = self.frames(qbar)[..., 4, :, :]
+        T4 = self.frames(qbar)[..., TOOL_BODY, :, :]
         return T4[..., :3, 3] + self.geometry.b * np.cos(self.geometry.gamma) * T4[..., :3, 2]
 
     def within_limits(self, qbar: Any) -> np.ndarray | bool:
-        """True where ``lower ≤ q̄ ≤ upper`` for all three joints (bool, or (...,) for a batch).
+        """True where ``lower ≤ q̄ ≤ upper`` for all actuated joints (bool, or (...,) for a batch).
 
         Kinematics and dynamics stay defined outside the limits; only this says so.
         """
@@ -255,7 +404,7 @@ class PSM:
         ok = np.all((q >= self.limits.lower) & (q <= self.limits.upper), axis=-1)
         return bool(ok) if ok.ndim == 0 else ok
 
-    # ---- reduced dynamics (SPEC §8) ---------------------------------------------------------
+    # ---- reduced dynamics (SPEC §8, §12, §13) -------------------------------------------------
     def _states(self, **arrays: Any) -> dict[str, np.ndarray]:
         """Validate q̄-space arrays (..., 3); their batch shapes must broadcast (ValueError names them)."""
         out = {k: self._qbar(v, k) for k, v in arrays.items()}
@@ -263,89 +412,71 @@ class PSM:
             batch_shape(**{k: (v, 1) for k, v in out.items()})
         return out
 
-    def _lift(self, **arrays: Any) -> dict[str, np.ndarray]:
-        """Validate q̄-space arrays and map them to the 5-joint chain (q = φ(q̄), q̇ = A q̄̇, …)."""
-        return {k: self.joint_map(x) if k == "qbar" else x @ _A.T for k, x in self._states(**arrays).items()}
-
-    def _eval(self, name: str, f: Any, *args: Any) -> np.ndarray:
-        """``f(*args)`` (a backend evaluation of method ``name``); a non-finite result raises ValueError."""
+    def _call(self, name: str, **arrays: Any) -> np.ndarray:
+        """Validate the states, evaluate ``name`` on the evaluator; a non-finite result raises ValueError."""
+        s = self._states(**arrays)
         try:
-            out = f(*args)
-        except OverflowError:                       # the generated code's math path
-            out = None
-        if out is not None and np.isfinite(out).all():
-            return out
-        return finite_result(f"PSM.{name}", np.full(3, np.inf) if out is None else out,
-                             **dict(zip(self._ARGS[name], args)))
-
-    _ARGS = {"rnea": ("qbar", "qbar_d", "qbar_dd"), "gravity": ("qbar",), "velocity_term": ("qbar", "qbar_d"),
-             "mass_matrix": ("qbar",), "coriolis": ("qbar", "qbar_d"), "forward_dynamics": ("qbar", "qbar_d", "tau")}
+            out = getattr(self._ev, name)(*s.values())
+        except (OverflowError, FloatingPointError):      # the generated code's math path
+            out = np.full(N_ACTUATED, np.inf)
+        return finite_result(f"PSM.{name}", out, **s)
 
     def rnea(self, qbar: Any, qbar_d: Any, qbar_dd: Any) -> np.ndarray:
-        """Reduced inverse dynamics ``τ̄ = Aᵀ τ(φ(q̄), A q̄̇, A q̄̈)`` (..., 3): N·m, N·m, N."""
-        return self._eval("rnea", self._rnea, qbar, qbar_d, qbar_dd)
+        """Reduced rigid-body inverse dynamics ``τ̄ = Aᵀ τ(A q̄ + c, A q̄̇, A q̄̈)`` (..., 3): N·m, N·m, N.
+
+        Every body of the tree, no armature, no friction (see :meth:`actuator_forces`).
+        """
+        return self._call("rnea", qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
 
     def gravity(self, qbar: Any) -> np.ndarray:
-        """Reduced gravity term ``ḡ = Aᵀ g(φ(q̄))`` (..., 3)."""
-        return self._eval("gravity", self._gravity, qbar)
+        """Reduced gravity term ``ḡ = Aᵀ g(A q̄ + c)`` (..., 3)."""
+        return self._call("gravity", qbar=qbar)
 
     def velocity_term(self, qbar: Any, qbar_d: Any) -> np.ndarray:
-        """Reduced velocity term ``C̄ q̄̇ = Aᵀ C(φ(q̄), A q̄̇) A q̄̇`` (..., 3)."""
-        return self._eval("velocity_term", self._velocity_term, qbar, qbar_d)
+        """Reduced velocity term ``C̄ q̄̇ = Aᵀ C(q, A q̄̇) A q̄̇`` (..., 3)."""
+        return self._call("velocity_term", qbar=qbar, qbar_d=qbar_d)
 
     def mass_matrix(self, qbar: Any) -> np.ndarray:
-        """Reduced inertia ``B̄ = Aᵀ B(φ(q̄)) A`` (..., 3, 3)."""
-        return self._eval("mass_matrix", self._mass_matrix, qbar)
+        """Reduced rigid-body inertia ``B̄ = Aᵀ B(q) A`` (..., 3, 3) (without armature)."""
+        return self._call("mass_matrix", qbar=qbar)
 
     def coriolis(self, qbar: Any, qbar_d: Any) -> np.ndarray:
-        """Reduced Christoffel matrix ``C̄ = Aᵀ C(φ(q̄), A q̄̇) A`` (..., 3, 3)."""
-        return self._eval("coriolis", self._coriolis, qbar, qbar_d)
+        """Reduced Christoffel matrix ``C̄ = Aᵀ C(q, A q̄̇) A`` (..., 3, 3)."""
+        return self._call("coriolis", qbar=qbar, qbar_d=qbar_d)
+
+    def regressor(self, qbar: Any, qbar_d: Any, qbar_dd: Any) -> np.ndarray:
+        """``Ȳ`` (..., 3, p) with ``regressor @ parameters == actuator_forces`` (SPEC §13).
+
+        Columns: ``Aᵀ Y`` of the bodies' standard parameters (Newton–Euler structure,
+        :func:`dvrk_model.newton_euler.regressor`), then per actuated joint j
+        ``e_j (sign q̄̇_j, q̄̇_j, 1, q̄̈_j)``. Independent of the parameters.
+        """
+        return self._call("regressor", qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
+
+    def actuator_forces(self, qbar: Any, qbar_d: Any, qbar_dd: Any) -> np.ndarray:
+        """What the motors supply (..., 3): ``τ̄ + I_a q̄̈ + f_c sign(q̄̇) + f_v q̄̇ + f_o`` (N·m, N·m, N)."""
+        return self._call("actuator_forces", qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
 
     def forward_dynamics(self, qbar: Any, qbar_d: Any, tau: Any) -> np.ndarray:
-        """Accelerations ``q̄̈ = B̄⁻¹ (τ̄ − C̄ q̄̇ − ḡ)`` (..., 3) for joint forces ``tau`` (..., 3)."""
-        return self._eval("forward_dynamics", self._forward_dynamics, qbar, qbar_d, tau)
+        """Accelerations (..., 3) that the actuator forces ``tau`` (..., 3) produce: the inverse of
+        :meth:`actuator_forces`, ``q̄̈ = (B̄ + I_a)⁻¹ (τ − f(q̄̇) − C̄ q̄̇ − ḡ)``.
 
-    # the two evaluations behind the public methods (inputs validated in both)
-    def _rnea(self, qbar: Any, qbar_d: Any, qbar_dd: Any) -> np.ndarray:
-        if self._fast is not None:
-            return self._fast.rnea(qbar, qbar_d, qbar_dd)     # validates like _states
-        s = self._lift(qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
-        return self.full.rnea(s["qbar"], s["qbar_d"], s["qbar_dd"]) @ _A
-
-    def _gravity(self, qbar: Any) -> np.ndarray:
-        if self._fast is not None:
-            return self._fast.gravity(qbar)
-        return self.full.gravity(self._lift(qbar=qbar)["qbar"]) @ _A
-
-    def _velocity_term(self, qbar: Any, qbar_d: Any) -> np.ndarray:
-        if self._fast is not None:
-            return self._fast.velocity_term(qbar, qbar_d)
-        s = self._lift(qbar=qbar, qbar_d=qbar_d)
-        return self.full.velocity_term(s["qbar"], s["qbar_d"]) @ _A
-
-    def _mass_matrix(self, qbar: Any) -> np.ndarray:
-        if self._fast is not None:
-            return self._fast.mass_matrix(qbar)
-        return _A.T @ self.full.mass_matrix(self._lift(qbar=qbar)["qbar"]) @ _A
-
-    def _coriolis(self, qbar: Any, qbar_d: Any) -> np.ndarray:
-        if self._fast is not None:
-            return self._fast.coriolis(qbar, qbar_d)
-        s = self._lift(qbar=qbar, qbar_d=qbar_d)
-        return _A.T @ self.full.coriolis(s["qbar"], s["qbar_d"]) @ _A
-
-    def _forward_dynamics(self, qbar: Any, qbar_d: Any, tau: Any) -> np.ndarray:
-        if self._fast is not None:
-            return self._fast.forward_dynamics(qbar, qbar_d, tau)
-        s = self._states(qbar=qbar, qbar_d=qbar_d, tau=tau)
-        return solve(self._mass_matrix(s["qbar"]), s["tau"] - self._rnea(s["qbar"], s["qbar_d"], np.zeros(3)))
+        Friction is evaluated at the given velocity, with ``sign(0) = 0`` (no stiction: at exactly
+        zero velocity the Coulomb term is zero).
+        """
+        return self._call("forward_dynamics", qbar=qbar, qbar_d=qbar_d, tau=tau)
 
     def potential_energy(self, qbar: Any) -> np.ndarray:
-        """Potential energy ``U = −Σ m_i g0ᵀ p_Ci`` [J] (...,), zero with every CoM at the RCM."""
-        return self.full.potential_energy(self._lift(qbar=qbar)["qbar"])
+        """Potential energy ``U = −Σ m_k g0ᵀ p_Ck`` [J] (...,), zero with every CoM at the RCM."""
+        return self.full.potential_energy(self.joint_map(qbar))
 
     def kinetic_energy(self, qbar: Any, qbar_d: Any) -> np.ndarray:
-        """Kinetic energy ``½ q̄̇ᵀ B̄ q̄̇`` [J] (...,)."""
+        """Kinetic energy ``½ q̄̇ᵀ (B̄ + I_a) q̄̇`` [J] (...,) (rotor inertia included)."""
         s = self._states(qbar=qbar, qbar_d=qbar_d)
-        B = self.mass_matrix(s["qbar"])
-        return 0.5 * np.einsum("...i,...ij,...j->...", s["qbar_d"], B, s["qbar_d"])
+        B = self.mass_matrix(s["qbar"]) + np.diag(self.actuation.armature)
+        T = 0.5 * np.einsum("...i,...ij,...j->...", s["qbar_d"], B, s["qbar_d"])
+        return finite_result("PSM.kinetic_energy", T, **s)
+
+    def dissipated_power(self, qbar_d: Any) -> np.ndarray:
+        """Power [W] (...,) that joint friction takes out of the arm at ``qbar_d`` (≥ 0)."""
+        return self.actuation.dissipation(self._qbar(qbar_d, "qbar_d"))
