@@ -1,7 +1,8 @@
 """dvrk_model — the da Vinci PSM without wrist: DH kinematics, RCM parallelogram, Newton–Euler dynamics.
 
-The core (this package's :mod:`dh`, :mod:`psm`, :mod:`newton_euler`,
-:mod:`dynamics`, :mod:`links`) depends on numpy only. Pinocchio and yourdfpy
+The arm is defined once, in :mod:`dvrk_model.model` (a tree of bodies with DH rows and
+joint couplings); the core (:mod:`dh`, :mod:`model`, :mod:`psm`, :mod:`newton_euler`,
+:mod:`dynamics`, :mod:`links`, :mod:`backends`, :mod:`dvrk`) depends on numpy only. Pinocchio and yourdfpy
 are used by the URDF export and the cross-checks (:mod:`dvrk_model.urdf`,
 :mod:`dvrk_model.check`). See SPEC.md for the mathematics.
 
@@ -11,15 +12,17 @@ are used by the URDF export and the cross-checks (:mod:`dvrk_model.urdf`,
 (4, 4)
 """
 
-from .dh import Chain, DHRow
-from .dynamics import ChainModel
+from .dh import Chain, DHRow, Tree
+from .dynamics import ChainModel, TreeModel
 from .links import LinkInertial, cylinder_inertial, default_links
-from .psm import DEFAULT_G0, DEFAULT_LIMITS, POLAR_CHAIN, PSM, Geometry, JointLimits
+from .model import Body, psm_bodies
+from .psm import DEFAULT_G0, DEFAULT_LIMITS, POLAR_CHAIN, PSM, Actuation, Geometry, JointLimits
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "PSM", "Geometry", "JointLimits", "DEFAULT_G0", "DEFAULT_LIMITS", "POLAR_CHAIN",
-    "Chain", "DHRow", "ChainModel", "LinkInertial", "cylinder_inertial", "default_links",
+    "PSM", "Geometry", "JointLimits", "Actuation", "DEFAULT_G0", "DEFAULT_LIMITS", "POLAR_CHAIN",
+    "Body", "psm_bodies", "Chain", "Tree", "DHRow", "ChainModel", "TreeModel", "LinkInertial",
+    "cylinder_inertial", "default_links",
     "__version__",
 ]

@@ -24,7 +24,7 @@ power ``τᵀ q̇ = τ̄ᵀ q̄̇`` is the same in both coordinates.
 Why these signs: the tool frame alone fits every sign choice once base rotation,
 tool-side rotation and offsets are refitted (ref §1); the bodies decide. With
 (yaw, pitch) signs (−, −) the package's parallelogram pivots P1 and P3 (origins of DH
-frames 1 and 3, σ = 0) land within 2.5 mm and 6.7 mm of the Classic URDF's, in its
+frames 1 and 3, σ = 0) land within 2.5 mm and 6.8 mm of the Classic URDF's, in its
 pitch plane; every other choice puts P1 or P3 on the wrong side (≥ 0.08 m off).
 ``tests/test_dvrk.py`` measures this.
 

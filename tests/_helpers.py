@@ -13,6 +13,8 @@ from __future__ import annotations
 import numpy as np
 
 from dvrk_model import PSM, Geometry, LinkInertial
+from dvrk_model.model import N_ACTUATED, Body, psm_bodies
+from dvrk_model.psm import Actuation
 
 EXACT = 1e-12
 EXACT_LOOSE = 1e-10
@@ -58,6 +60,25 @@ def random_links(rng: np.random.Generator, n: int = 5) -> tuple[LinkInertial, ..
     return tuple(random_inertial(rng, f"link{i + 1}") for i in range(n))
 
 
+def random_tree(rng: np.random.Generator, geometry: Geometry, extra: int = 3) -> tuple[Body, ...]:
+    """The notes' chain for ``geometry`` plus ``extra`` random bodies: random parents (any earlier
+    body or the base), random joint types, random DH constants and random couplings in {−1, 0, 1, 2}³
+    (a zero row: a body fixed to its parent)."""
+    bodies = list(psm_bodies(geometry, "notes"))
+    for k in range(extra):
+        coupling = tuple(int(x) for x in rng.choice([-1, 0, 0, 1, 2], N_ACTUATED))
+        bodies.append(Body(f"extra{k}", int(rng.integers(-1, len(bodies))), str(rng.choice(["R", "P"])),
+                           *rng.uniform(-0.3, 0.3, 2), rng.uniform(-0.3, 0.3), rng.uniform(-np.pi, np.pi),
+                           coupling, float(rng.uniform(-1, 1))))
+    return tuple(bodies)
+
+
+def random_actuation(rng: np.random.Generator) -> Actuation:
+    """Random friction (Coulomb, viscous ≥ 0, offset of either sign) and rotor inertia."""
+    return Actuation(rng.uniform(0, 0.5, N_ACTUATED), rng.uniform(0, 0.5, N_ACTUATED),
+                     rng.uniform(-0.3, 0.3, N_ACTUATED), rng.uniform(0, 0.05, N_ACTUATED))
+
+
 def random_states(rng: np.random.Generator, n: int, dof: int = 3, scale: float = 1.0):
     """``(q, qd, qdd)`` each (n, dof) with entries of order ``scale``."""
     return tuple(rng.uniform(-scale, scale, (n, dof)) for _ in range(3))
@@ -70,9 +91,20 @@ def reference_psm(*args, **kw) -> PSM:
     return arm
 
 
-def random_arms(rng: np.random.Generator, k: int = 5, backend: str = "newton-euler") -> list[PSM]:
-    """The default arm plus ``k`` arms with random geometry, inertials and gravity (|g0| ~ 5 m/s² per axis)."""
-    arms = [PSM(backend=backend)] + [PSM(random_geometry(rng), random_links(rng), g0=rng.normal(size=3) * 5,
-                                         backend=backend) for _ in range(k)]
+def random_arms(rng: np.random.Generator, k: int = 5, backend: str = "newton-euler",
+                actuation: bool = False) -> list[PSM]:
+    """The default arm, the notes' chain, plus ``k`` random arms with random geometry, inertials and gravity
+    (|g0| ~ 5 m/s² per axis), cycling through the body sets: the notes' chain, the dVRK tree and a
+    random tree (:func:`random_tree`). With ``actuation``, the random arms get random friction and
+    rotor inertia (:func:`random_actuation`)."""
+    arms = [PSM(backend=backend), PSM(bodies="notes", backend=backend)]
+    for i in range(k):
+        g = random_geometry(rng)
+        bodies = ("notes", "dvrk", None)[i % 3]
+        bodies = random_tree(rng, g) if bodies is None else bodies
+        n = 5 if bodies == "notes" else 8 if bodies == "dvrk" else len(bodies)
+        act = random_actuation(rng) if actuation else None
+        arms.append(PSM(g, random_links(rng, n), g0=rng.normal(size=3) * 5, bodies=bodies, actuation=act,
+                        backend=backend))
     assert all(a.backend == backend for a in arms)
     return arms

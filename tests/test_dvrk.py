@@ -16,8 +16,7 @@ import numpy as np
 import pytest
 from _helpers import assert_close
 
-from dvrk_model import PSM, Geometry, JointLimits
-from dvrk_model import dvrk
+from dvrk_model import PSM, Geometry, JointLimits, dvrk
 
 SEED = 20261215
 N_STATES = 500
@@ -29,11 +28,11 @@ LITERAL_MIN = 1e-6       # … and that error is really there (not silently roun
 URDF_VS_DH = 2e-5        # the URDF's roll link vs the exact controller DH (its 1.5708 literals; measured
                          # 2.0e-6 m on position, 8.9e-6 on rotation entries)
 P1_TOL = 3e-3            # pivot P1 vs the Classic URDF [m] (measured 2.5 mm: 0.5185 vs e = 0.516)
-P3_TOL = 7e-3            # pivot P3 vs the Classic URDF [m] (measured 6.7 mm: URDF lengths differ)
+P3_TOL = 7e-3            # pivot P3 vs the Classic URDF [m] (measured ≤ 6.77 mm, at the pitch limit: URDF lengths differ)
 WRONG_SIDE = 0.05        # a wrong sign choice puts a pivot at least this far off [m] (0.081 or 1.034)
 FIT = 1e-9               # a candidate (X, Y, offsets) "fits the tool frame"
 
-URDF = Path("/work/shared/ref/dvrk-classic-psm1.urdf")
+URDF = Path(__file__).resolve().parents[2] / "shared" / "ref" / "dvrk-classic-psm1.urdf"
 if not URDF.exists():                                          # a copy in the repository, if any
     URDF = Path(__file__).resolve().parents[1] / "urdf" / "dvrk-classic-psm1.urdf"
 
@@ -105,10 +104,11 @@ class ClassicURDF:
             if o is not None:
                 T[:3, :3] = _rpy(*map(float, o.get("rpy", "0 0 0").split()))
                 T[:3, 3] = [float(v) for v in o.get("xyz", "0 0 0").split()]
-            self.joints[j.get("name")] = dict(
-                type=j.get("type"), parent=j.find("parent").get("link"), child=j.find("child").get("link"),
-                origin=T, axis=np.array([float(v) for v in (ax.get("xyz") if ax is not None else "1 0 0").split()]),
-                mimic=None if m is None else (m.get("joint"), float(m.get("multiplier", "1")), float(m.get("offset", "0"))))
+            self.joints[j.get("name")] = {
+                "type": j.get("type"), "parent": j.find("parent").get("link"), "child": j.find("child").get("link"),
+                "origin": T, "axis": np.array([float(v) for v in (ax.get("xyz") if ax is not None else "1 0 0").split()]),
+                "mimic": None if m is None else (m.get("joint"), float(m.get("multiplier", "1")),
+                                                 float(m.get("offset", "0")))}
         self.by_child = {j["child"]: name for name, j in self.joints.items()}
 
     def value(self, name, q):
@@ -150,8 +150,8 @@ def urdf():
 
 def _in_plane_distance(p, u, n):
     """Distance between p and u after projecting both on the plane through the RCM normal to n."""
-    pr = lambda x: x - (x @ n) * n                                   # noqa: E731
-    return np.linalg.norm(pr(p) - pr(u))
+    d = np.asarray(p, float) - np.asarray(u, float)
+    return np.linalg.norm(d - (d @ n) * n)
 
 
 def _rotations():
@@ -260,7 +260,7 @@ def test_pivots_of_the_chosen_signs_sit_on_the_urdfs(urdf):
         u1, u3, n = urdf.pivots(qk)
         d1.append(_in_plane_distance(Fr[k, 1, :3, 3], u1, n))
         d3.append(_in_plane_distance(Fr[k, 3, :3, 3], u3, n))
-    # measured: P1 2.50 mm (= 0.5185 − e), P3 6.67 mm
+    # measured: P1 2.50 mm (= 0.5185 − e), P3 ≤ 6.77 mm (its maximum, at pitch = ±0.925)
     assert max(d1) < P1_TOL, f"P1 off by {max(d1):.4f} m"
     assert max(d3) < P3_TOL, f"P3 off by {max(d3):.4f} m"
     assert_close(Fr[:, 0, :3, 3], np.zeros((N_PIVOT_STATES, 3)), atol=EXACT, what="frame 0 at the RCM")
@@ -269,7 +269,7 @@ def test_pivots_of_the_chosen_signs_sit_on_the_urdfs(urdf):
 def test_only_the_chosen_signs_put_both_pivots_in_place(urdf):
     """Every sign choice fits the tool frame once X, Y and offsets are refitted; only (−, −) also puts
     P1 and P3 where the URDF has them. Measured (max over states, m):
-    (+,+) 1.0345 / 0.081; (+,−) 1.0345 / 0.0067; (−,+) 0.0025 / 0.081; (−,−) 0.0025 / 0.0067."""
+    (+,+) 1.0345 / 0.0813; (+,−) 1.0345 / 0.0068; (−,+) 0.0025 / 0.0813; (−,−) 0.0025 / 0.0068."""
     rng = np.random.default_rng(SEED + 4)
     q_fit, q = _random_q(rng, 30), _random_q(rng, 60)
     good = []

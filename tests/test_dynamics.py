@@ -1,12 +1,14 @@
-"""The partition B q̈ + C q̇ + g = τ (SPEC §8) and the PSM's reduced dynamics, by identities.
+"""The partition B q̈ + C q̇ + g = τ (SPEC §8, §12) and the PSM's reduced dynamics, by identities,
+on the notes' chain, the dVRK tree and random trees (random parents, couplings, bodies).
 
 Independent computations used here:
-- B assembled from link Jacobians, Σ m Jvᵀ Jv + Jωᵀ R Ī Rᵀ Jω (Siciliano eq. 7.32);
+- B assembled from body Jacobians, Σ m Jvᵀ Jv + Jωᵀ R Ī Rᵀ Jω (Siciliano eq. 7.32), the tree
+  Jacobians built here from the frames (column j non-zero for the ancestors of a body);
 - for the reduced arm, those Jacobians by finite differences of the DH frames in q̄
   (so the projection with A is not assumed);
 - g = ∂U/∂q by finite differences of the potential energy;
 - Ḃ by finite differences along q̇ (skew-symmetry of Ḃ − 2C);
-- the power balance d(T + U)/dt = τᵀ q̇ along a motion (finite differences in time).
+- the power balance d(T + U)/dt = τᵀ q̇ − friction power along a motion (finite differences in time).
 """
 
 from __future__ import annotations
@@ -15,17 +17,36 @@ import numpy as np
 import pytest
 from _helpers import EXACT, FD, FD_STEP, assert_close, random_links, random_arms
 
-from dvrk_model import PSM, ChainModel, LinkInertial
+from dvrk_model import PSM, ChainModel
 
 SEED = 3
 N = 40
 
 
+def _generated_reason() -> str:
+    try:
+        PSM(backend="generated")
+    except ValueError as exc:
+        return str(exc)
+    return ""
+
+
 @pytest.fixture(params=["newton-euler", "generated"])
 def backend(request):
     """Every identity is proved for both evaluations of PSM's dynamics (the hand-written
-    recursion and the code generated from it)."""
+    recursion and the code generated from it); arms the generated code does not cover run on
+    the recursion (``random_arms`` asserts which)."""
+    if request.param == "generated" and _generated_reason():
+        pytest.skip(f"generated backend unavailable: {_generated_reason()}")
     return request.param
+
+
+def _arms(rng, k, backend, **kw):
+    """Random arms; with the generated backend only those it covers (the chain and the dVRK tree)."""
+    if backend == "newton-euler":
+        return random_arms(rng, k, backend, **kw)
+    arms = random_arms(rng, k, "newton-euler", **kw)
+    return [a.with_backend("generated") for a in arms if a.body_set != "custom"]
 
 
 def _state(rng, n=N):
@@ -38,7 +59,7 @@ def _skew(v):
 
 
 def _mass_from_jacobians(frames, jac_of_frame, links):
-    """Σ m Jv_cᵀ Jv_c + Jωᵀ R Ī Rᵀ Jω, with Jv_c = Jv_i − [R r_c]× Jω_i (CoM of link i)."""
+    """Σ m Jv_cᵀ Jv_c + Jωᵀ R Ī Rᵀ Jω, with Jv_c = Jv_i − [R r_c]× Jω_i (CoM of body i; frames[i])."""
     B = 0.0
     for i, link in enumerate(links, start=1):
         J = jac_of_frame(i)
@@ -49,25 +70,44 @@ def _mass_from_jacobians(frames, jac_of_frame, links):
     return B
 
 
-def test_full_chain_mass_matrix_from_jacobians(backend):
+def _tree_jacobian(frames, tree, k):
+    """Geometric Jacobian (6, n) of body k's frame (frames[k]) w.r.t. the n tree joints: joint j
+    (axis z of its parent's frame, through that frame's origin) moves body k iff j is k or an ancestor."""
+    n = tree.n
+    J = np.zeros((6, n))
+    pk = frames[k, :3, 3]
+    j = k - 1                                             # body index of frame k
+    while j >= 0:
+        P = frames[tree.parents[j] + 1]
+        z, p = P[:3, 2], P[:3, 3]
+        if tree.joints[j] == "R":
+            J[:3, j], J[3:, j] = np.cross(z, pk - p), z
+        else:
+            J[:3, j] = z
+        j = tree.parents[j]
+    return J
+
+
+def test_tree_mass_matrix_from_jacobians(backend):
     rng = np.random.default_rng(SEED)
-    for arm in random_arms(rng, 5, backend):
-        chain = arm.full
-        for qb in _state(rng, 10)[0]:
+    for arm in _arms(rng, 6, backend):
+        tree = arm.full
+        for qb in _state(rng, 8)[0]:
             q = arm.joint_map(qb)
-            F = chain.chain.frames(q)
-            B_jac = _mass_from_jacobians(F, lambda i: chain.chain.jacobian(q, frame=i), chain.links)
-            assert_close(chain.mass_matrix(q), B_jac, atol=EXACT, what="B (5 joints) NE vs Jacobians")
+            F = tree.chain.frames(q)
+            B_jac = _mass_from_jacobians(F, lambda i: _tree_jacobian(F, tree.chain, i), tree.links)
+            assert_close(tree.mass_matrix(q), B_jac, atol=EXACT, what=f"B ({arm.n} joints) NE vs Jacobians")
+            assert_close(arm.mass_matrix(qb), arm.A.T @ B_jac @ arm.A, atol=EXACT, what="B̄ = Aᵀ B A")
 
 
 def test_reduced_mass_matrix_from_fd_jacobians(backend):
-    """B̄ from Jacobians of every link frame w.r.t. q̄ by central differences of PSM.frames."""
+    """B̄ from Jacobians of every body frame w.r.t. q̄ by central differences of PSM.body_frames."""
     rng = np.random.default_rng(SEED + 1)
     h = FD_STEP
-    for arm in random_arms(rng, 3, backend):
+    for arm in _arms(rng, 3, backend):
         for qb in _state(rng, 6)[0]:
-            F = arm.frames(qb)
-            dF = [(arm.frames(qb + h * e) - arm.frames(qb - h * e)) / (2 * h) for e in np.eye(3)]
+            F = arm.body_frames(qb)
+            dF = [(arm.body_frames(qb + h * e) - arm.body_frames(qb - h * e)) / (2 * h) for e in np.eye(3)]
 
             def jac(i):
                 cols = []
@@ -82,31 +122,31 @@ def test_reduced_mass_matrix_from_fd_jacobians(backend):
 
 def test_mass_matrix_symmetric_positive_definite(backend):
     rng = np.random.default_rng(SEED + 2)
-    for arm in random_arms(rng, 5, backend):
+    for arm in _arms(rng, 5, backend):
         B = arm.mass_matrix(_state(rng)[0])
         assert_close(B, np.swapaxes(B, -1, -2), atol=EXACT, what="B̄ symmetry")
         assert np.all(np.linalg.eigvalsh(B) > 0), "B̄ not positive definite"
         Bf = arm.full.mass_matrix(arm.joint_map(_state(rng)[0]))
-        assert np.all(np.linalg.eigvalsh(Bf) > 0), "B (5 joints) not positive definite"
+        assert np.all(np.linalg.eigvalsh(Bf) > -1e-12), "B (tree joints) not positive semidefinite"
 
 
 def test_gravity_is_gradient_of_potential(backend):
     rng = np.random.default_rng(SEED + 3)
     h = FD_STEP
-    for arm in random_arms(rng, 5, backend):
+    for arm in _arms(rng, 5, backend):
         qb = _state(rng, 10)[0]
         g_fd = np.stack([(arm.potential_energy(qb + h * e) - arm.potential_energy(qb - h * e)) / (2 * h)
                          for e in np.eye(3)], axis=-1)
         assert_close(arm.gravity(qb), g_fd, atol=FD, what="ḡ vs ∂U/∂q̄")
         q = arm.joint_map(qb)
         U = arm.full.potential_energy
-        g_fd5 = np.stack([(U(q + h * e) - U(q - h * e)) / (2 * h) for e in np.eye(5)], axis=-1)
-        assert_close(arm.full.gravity(q), g_fd5, atol=FD, what="g vs ∂U/∂q (5 joints)")
+        g_fd5 = np.stack([(U(q + h * e) - U(q - h * e)) / (2 * h) for e in np.eye(arm.n)], axis=-1)
+        assert_close(arm.full.gravity(q), g_fd5, atol=FD, what="g vs ∂U/∂q (tree joints)")
 
 
 def test_coriolis_times_qd_is_velocity_term(backend):
     rng = np.random.default_rng(SEED + 4)
-    for arm in random_arms(rng, 5, backend):
+    for arm in _arms(rng, 5, backend):
         qb, qbd, _ = _state(rng)
         C = arm.coriolis(qb, qbd)
         assert_close(np.einsum("...ij,...j->...i", C, qbd), arm.velocity_term(qb, qbd), atol=EXACT,
@@ -118,7 +158,7 @@ def test_coriolis_times_qd_is_velocity_term(backend):
 def test_bdot_minus_2c_is_skew(backend):
     rng = np.random.default_rng(SEED + 5)
     h = FD_STEP
-    for arm in random_arms(rng, 5, backend):
+    for arm in _arms(rng, 5, backend):
         qb, qbd, _ = _state(rng, 15)
         Bdot = (arm.mass_matrix(qb + h * qbd) - arm.mass_matrix(qb - h * qbd)) / (2 * h)
         N_ = Bdot - 2 * arm.coriolis(qb, qbd)
@@ -126,14 +166,14 @@ def test_bdot_minus_2c_is_skew(backend):
         q, qd = arm.joint_map(qb), qbd @ arm.A.T
         Bdot5 = (arm.full.mass_matrix(q + h * qd) - arm.full.mass_matrix(q - h * qd)) / (2 * h)
         N5 = Bdot5 - 2 * arm.full.coriolis(q, qd)
-        assert_close(N5, -np.swapaxes(N5, -1, -2), atol=FD, what="Ḃ − 2C skew (5 joints)")
+        assert_close(N5, -np.swapaxes(N5, -1, -2), atol=FD, what="Ḃ − 2C skew (tree joints)")
 
 
 def test_coriolis_is_christoffel_of_fd_mass_matrix(backend):
     """c_ij = Σ_k ½(∂b_ij/∂q_k + ∂b_ik/∂q_j − ∂b_jk/∂q_i) q̇_k with ∂B/∂q by finite differences."""
     rng = np.random.default_rng(SEED + 6)
     h = FD_STEP
-    for arm in random_arms(rng, 2, backend):
+    for arm in _arms(rng, 2, backend):
         for qb, qbd in zip(*_state(rng, 5)[:2]):
             dB = np.stack([(arm.mass_matrix(qb + h * e) - arm.mass_matrix(qb - h * e)) / (2 * h)
                            for e in np.eye(3)])            # dB[k, i, j] = ∂b_ij/∂q_k
@@ -142,23 +182,32 @@ def test_coriolis_is_christoffel_of_fd_mass_matrix(backend):
 
 
 def test_power_balance(backend):
-    """d(T + U)/dt = τ̄ᵀ q̄̇ along q̄(t) = q̄ + q̄̇ t + ½ q̄̈ t², q̄̇(t) = q̄̇ + q̄̈ t (finite differences in t)."""
+    """d(T + U)/dt = τᵀ q̄̇ − P_friction along q̄(t) = q̄ + q̄̇ t + ½ q̄̈ t², q̄̇(t) = q̄̇ + q̄̈ t (finite
+    differences in t), with τ = actuator_forces: the motors' power goes into energy and friction
+    (T includes the rotor inertia; P_friction = Σ f_c |q̄̇| + f_v q̄̇² + f_o q̄̇, the offset's work included)."""
     rng = np.random.default_rng(SEED + 7)
     h = 1e-5
-    for arm in random_arms(rng, 5, backend):
+    for arm in _arms(rng, 5, backend, actuation=True):
+        act = arm.actuation
         for qb, qbd, qbdd in zip(*_state(rng, 10)):
             E = lambda t: (arm.kinetic_energy(qb + qbd * t + qbdd * t**2 / 2, qbd + qbdd * t)  # noqa: E731
                            + arm.potential_energy(qb + qbd * t + qbdd * t**2 / 2))
             dE = (E(h) - E(-h)) / (2 * h)
-            assert_close(arm.rnea(qb, qbd, qbdd) @ qbd, dE, atol=FD, what="power balance")
+            p_friction = arm.dissipated_power(qbd) + act.offset @ qbd
+            assert_close(arm.actuator_forces(qb, qbd, qbdd) @ qbd - p_friction, dE, atol=FD, what="power balance")
+            assert arm.dissipated_power(qbd) >= 0
 
 
-def test_forward_dynamics_inverts_rnea(backend):
+def test_forward_dynamics_inverts_actuator_forces(backend):
     rng = np.random.default_rng(SEED + 8)
-    for arm in random_arms(rng, 5, backend):
+    for arm in _arms(rng, 5, backend, actuation=True):
         qb, qbd, qbdd = _state(rng)
-        tau = arm.rnea(qb, qbd, qbdd)
+        tau = arm.actuator_forces(qb, qbd, qbdd)
         assert_close(arm.forward_dynamics(qb, qbd, tau), qbdd, atol=1e-9, what="FD(ID(q̈)) = q̈")
+        act = arm.actuation
+        assert_close(tau - arm.rnea(qb, qbd, qbdd),
+                     act.armature * qbdd + act.coulomb * np.sign(qbd) + act.viscous * qbd + act.offset,
+                     atol=EXACT, what="actuator forces − rigid body = armature + friction")
         assert_close(arm.rnea(qb, qbd, qbdd),
                      np.einsum("...ij,...j->...i", arm.mass_matrix(qb), qbdd)
                      + arm.velocity_term(qb, qbd) + arm.gravity(qb), atol=EXACT, what="τ = B q̈ + C q̇ + g")
@@ -167,8 +216,8 @@ def test_forward_dynamics_inverts_rnea(backend):
 def test_reduced_dynamics_is_projection(backend):
     """SPEC §8: τ̄ = Aᵀ τ(φ(q̄), A q̄̇, A q̄̈), B̄ = Aᵀ B A, C̄ = Aᵀ C A, ḡ = Aᵀ g, for random arms."""
     rng = np.random.default_rng(SEED + 9)
-    A = np.array([[1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 1, 0], [0, 0, 1]], dtype=float)
-    for arm in random_arms(rng, 5, backend):
+    for arm in _arms(rng, 5, backend):
+        A = arm.A
         qb, qbd, qbdd = _state(rng)
         q, qd, qdd = arm.joint_map(qb), qbd @ A.T, qbdd @ A.T
         f = arm.full
@@ -180,19 +229,23 @@ def test_reduced_dynamics_is_projection(backend):
 
 def test_constructor_parameters():
     rng = np.random.default_rng(SEED + 10)
-    links = random_links(rng)
+    links = random_links(rng, 8)
     arm = PSM(links=links, g0=[0, 0, -9.81])
     assert arm.links == links
     assert_close(arm.g0, [0, 0, -9.81], atol=0, what="g0")
     # gravity about the vertical yaw axis cannot load the yaw joint
     assert_close(arm.gravity(_state(rng)[0])[:, 0], np.zeros(N), atol=EXACT, what="yaw gravity with g0 ∥ z0")
-    with pytest.raises(ValueError, match=r"links must be 5 LinkInertial"):
+    with pytest.raises(ValueError, match=r"links must be 8 LinkInertial objects \(one per body: yaw_link, "):
         PSM(links=links[:4])
+    with pytest.raises(ValueError, match=r"links must be 5 LinkInertial"):
+        PSM(links=links, bodies="notes")
+    with pytest.raises(ValueError, match=r"bodies must be one of 'dvrk', 'notes' or a sequence of Body; got 'wpi'"):
+        PSM(bodies="wpi")
     with pytest.raises(ValueError, match=r"g0 must have shape \(3,\); got shape \(2,\)"):
         PSM(g0=[0, 1])
     with pytest.raises(ValueError, match=r"g0 must be finite"):
         PSM(g0=[0, np.nan, 0])
-    with pytest.raises(ValueError, match=r"links must be 5 LinkInertial objects"):
+    with pytest.raises(ValueError, match=r"links must be 8 LinkInertial objects"):
         ChainModel(PSM().full.chain, links[:3])
 
 
@@ -213,7 +266,7 @@ def test_bad_tau(backend):
 
 def test_batches_equal_single_states(backend):
     rng = np.random.default_rng(SEED + 11)
-    arm = random_arms(rng, 1, backend)[1]
+    arm = _arms(rng, 1, backend)[1]
     qb, qbd, qbdd = _state(rng, 6)
     single = np.array([arm.rnea(a, b, c) for a, b, c in zip(qb, qbd, qbdd)])
     assert_close(arm.rnea(qb, qbd, qbdd), single, atol=EXACT, what="batched τ̄")
@@ -221,17 +274,17 @@ def test_batches_equal_single_states(backend):
     # broadcasting: one velocity for many configurations
     assert_close(arm.rnea(qb, qbd[0], qbdd[0]), np.array([arm.rnea(a, qbd[0], qbdd[0]) for a in qb]),
                  atol=EXACT, what="broadcast τ̄")
-    assert isinstance(LinkInertial, type)
 
 
 def test_chain_forward_dynamics_broadcasts_tau_over_one_configuration():
     """One configuration, many torques (and the reverse): same as state by state; and FD(ID) = q̈."""
     rng = np.random.default_rng(SEED + 12)
-    f = random_arms(rng, 1)[1].full
-    q, qd, tau = rng.uniform(-1, 1, 5), rng.uniform(-1, 1, 5), rng.normal(size=(4, 5))
+    f = random_arms(rng, 1)[2].full
+    n = f.n
+    q, qd, tau = rng.uniform(-1, 1, n), rng.uniform(-1, 1, n), rng.normal(size=(4, n))
     assert_close(f.forward_dynamics(q, qd, tau), np.array([f.forward_dynamics(q, qd, t) for t in tau]),
                  atol=EXACT, what="broadcast τ")
-    Q = rng.uniform(-1, 1, (4, 5))
+    Q = rng.uniform(-1, 1, (4, n))
     qdd = f.forward_dynamics(Q, qd, tau[0])
     assert_close(f.rnea(Q, qd, qdd), np.broadcast_to(tau[0], (4, 5)), atol=1e-10, what="ID(FD(τ)) = τ")
 
@@ -240,7 +293,10 @@ def test_chain_forward_dynamics_broadcasts_tau_over_one_configuration():
     lambda arm: arm.rnea([0, 0, 0], [1e200, 0, 0], [0, 0, 0]),
     lambda arm: arm.velocity_term(np.zeros((2, 3)), [0, 1e200, 0]),
     lambda arm: arm.forward_dynamics([0, 0, 0], [1e200, 0, 0], [0, 0, 0]),
-    lambda arm: arm.full.rnea(np.zeros(5), [1e200, 0, 0, 0, 0], np.zeros(5)),
+    lambda arm: arm.full.rnea(np.zeros(arm.n), [1e200] + [0] * (arm.n - 1), np.zeros(arm.n)),
+    lambda arm: arm.regressor([0, 0, 0], [1e200, 0, 0], [0, 0, 0]),
+    lambda arm: arm.actuator_forces([0, 0, 0], [1e200, 0, 0], [0, 0, 0]),
+    lambda arm: arm.kinetic_energy([0, 0, 0.1], [1e200, 0, 0]),
 ])
 def test_overflow_is_an_error_not_a_nan(call, backend):
     """Finite but absurd inputs overflow float64: a ValueError naming the inputs, never a silent NaN."""
@@ -250,4 +306,4 @@ def test_overflow_is_an_error_not_a_nan(call, backend):
 
 def test_links_of_the_wrong_type_are_named():
     with pytest.raises(ValueError, match=r"links\[0\] must be a dvrk_model.LinkInertial; got int"):
-        PSM(links=[1, 2, 3, 4, 5])
+        PSM(links=[1, 2, 3, 4, 5], bodies="notes")

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _helpers import EXACT, FD, FD_STEP, assert_close, random_geometry
+from _helpers import EXACT, FD, FD_STEP, assert_close, random_geometry, random_links
 
 from dvrk_model import PSM, Chain, DHRow, Geometry
 from dvrk_model.dh import dh_transforms
@@ -108,8 +108,8 @@ def test_home_pose():
     for arm in _arms(rng):
         g = arm.geometry
         c = np.array([np.pi, np.pi + g.gamma, g.sigma - g.gamma - np.pi / 2, -g.sigma, g.b * np.cos(g.gamma)])
-        assert_close(arm.joint_map(np.zeros(3)), c, atol=EXACT, what="joint_map(0)")
-        assert_close(arm.c, c, atol=EXACT, what="PSM.c")
+        assert_close(arm.joint_map(np.zeros(3))[:5], c, atol=EXACT, what="joint_map(0)")
+        assert_close(arm.c[:5], c, atol=EXACT, what="PSM.c")
         T = arm.fk(np.zeros(3))
         assert_close(T[:3, 2], [-1, 0, 0], atol=EXACT, what="home tool axis")
         assert_close(T[:3, 3], [0, 0, 0], atol=EXACT, what="home tip")
@@ -118,12 +118,15 @@ def test_home_pose():
 
 
 def test_joint_map_is_affine_with_A():
-    """q = A q̄ + c with SPEC §5's A; θ3, θ4 follow the constraints of SPEC §4."""
+    """q = A q̄ + c with SPEC §5's A for the notes' chain; the dVRK tree's extra bodies move with
+    −pitch (pitch_top, translating), +pitch (pitch_front) and −insertion (insertion_stage)."""
     rng = np.random.default_rng(SEED + 4)
-    arm = PSM(geometry=random_geometry(rng))
+    arm = PSM(geometry=random_geometry(rng), links=random_links(rng, 8))
     g = arm.geometry
-    A = np.array([[1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 1, 0], [0, 0, 1]])
+    A = np.array([[1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 1, 0], [0, 0, 1],
+                  [0, -1, 0], [0, 1, 0], [0, 0, -1]])
     assert_close(arm.A, A, atol=0, what="A")
+    assert_close(PSM(bodies="notes").A, A[:5], atol=0, what="A of the notes' chain")
     qb = _qbars(rng)
     q = arm.joint_map(qb)
     th2 = qb[:, 1] + np.pi + g.gamma
@@ -146,7 +149,7 @@ def test_dh_rows_match_spec_table():
                     [0, -t2 + s + np.pi / 2, e, 0],
                     [0, t2 - s - g - np.pi, b * np.sin(g), np.pi / 2],
                     [d5, 0, 0, 0]]
-        assert_close(arm.dh_rows(qb), expected, atol=EXACT, what="DH table")
+        assert_close(arm.dh_rows(qb)[:5], expected, atol=EXACT, what="DH table")
 
 
 def test_parallelogram_is_one():
@@ -196,11 +199,12 @@ def test_within_limits():
     assert arm.within_limits([0, 0, 0.1]) is True
     assert arm.within_limits(arm.limits.upper) is True
     assert arm.within_limits([1.6, 0, 0.1]) is False
-    assert arm.within_limits([0, 0, -0.01]) is False
+    assert arm.within_limits([0, 0, -0.01]) is True          # the dVRK's insertion zero is 15.6 mm before the RCM
+    assert arm.within_limits([0, 0, -0.02]) is False
     assert list(arm.within_limits([[0, 0, 0.1], [0, 1.0, 0.1]])) == [True, False]
     # kinematics stay defined outside the limits
     assert np.all(np.isfinite(arm.fk([3.0, 2.0, 0.5])))
-    assert "outer_pitch" in str(arm.limits) and "N·m" in str(arm.limits)
+    assert "pitch: [-0.925025, 0.925025] rad" in str(arm.limits) and "N·m" in str(arm.limits)
 
 
 # ---- bad input ---------------------------------------------------------------------------------
@@ -241,3 +245,27 @@ def test_bad_chain_and_rows():
         Chain((DHRow(0, 0, 1, 0), DHRow(0, 0, 1, 0))).fk([0.0])
     with pytest.raises(ValueError, match=r"frame must be in 0…2; got 3"):
         Chain((DHRow(0, 0, 1, 0), DHRow(0, 0, 1, 0))).jacobian([0.0, 0.0], frame=3)
+
+
+def test_extra_bodies_move_as_named():
+    """The dVRK tree's extra bodies (model.py): pitch_top keeps the orientation of pitch_bottom (both
+    translate) at PITCH_AXIS_OFFSET along the pitch axis from it; pitch_front rotates with pitch (antiparallel
+    to pitch_back) and ends on the RCM's pitch-axis line; insertion_stage sits at RCM − q̄3 z_4."""
+    from dvrk_model.model import PITCH_AXIS_OFFSET
+    rng = np.random.default_rng(SEED + 9)
+    for arm in _arms(rng):
+        if arm.body_set != "dvrk":
+            continue
+        names = [b.name for b in arm.bodies]
+        k = {n: names.index(n) + 1 for n in names}                     # frame index of each body
+        qb = _qbars(rng)
+        F = arm.body_frames(qb)
+        z1 = F[:, 1, :3, 2]
+        assert_close(F[:, k["pitch_top"], :3, :3], F[:, k["pitch_bottom"], :3, :3], atol=EXACT, what="pitch_top ∥")
+        assert_close(F[:, k["pitch_top"], :3, 3] - F[:, k["pitch_bottom"], :3, 3], PITCH_AXIS_OFFSET * z1,
+                     atol=EXACT, what="pitch_top offset along the pitch axis")
+        assert_close(F[:, k["pitch_front"], :3, 0], -F[:, k["pitch_back"], :3, 0], atol=EXACT, what="pitch_front")
+        assert_close(F[:, k["pitch_front"], :3, 3], PITCH_AXIS_OFFSET * z1, atol=EXACT, what="pitch_front end")
+        T4 = F[:, 4]
+        assert_close(F[:, k["insertion_stage"], :3, 3], -qb[:, 2:3] * T4[:, :3, 2], atol=EXACT,
+                     what="insertion stage moves opposite to insertion")
