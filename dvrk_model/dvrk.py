@@ -82,7 +82,8 @@ from typing import Any
 import numpy as np
 
 from ._validate import as_finite_scalar, as_float_array, batch_shape
-from .psm import PSM, JointLimits
+from . import psm as _psm          # a module: psm's DEFAULT_LIMITS are made by limits() below
+from .model import ACTUATED
 
 __all__ = [
     "TOOLS", "DEFAULT_TOOL", "L_RCC", "SIGNS", "X", "Y",
@@ -134,7 +135,7 @@ _XF = _frozen(X, float)
 DVRK_LOWER = _frozen([-1.588, -0.925025, 0.0])
 DVRK_UPPER = _frozen([1.588, 0.925025, 0.24])
 DVRK_EFFORT = _frozen([3.316101, 3.316101, 9.877926])
-JOINT_NAMES = ("yaw", "pitch", "insertion")
+JOINT_NAMES = ACTUATED
 
 # Gravity in the dVRK PSM base frame [m/s²] (the recorded arm, the WPI-AIM model)
 DVRK_GRAVITY = _frozen([0.0, 0.0, -9.81])
@@ -227,15 +228,15 @@ def efforts_to_dvrk(tau_bar: Any) -> np.ndarray:
 
 
 # ---- frames ----------------------------------------------------------------------------------
-def _arm(arm: PSM | None) -> PSM:
+def _arm(arm: Any) -> Any:
     if arm is None:
-        return PSM()
-    if not isinstance(arm, PSM):
+        return _psm.PSM()
+    if not isinstance(arm, _psm.PSM):
         raise ValueError(f"arm must be a dvrk_model.PSM; got {type(arm).__name__}")
     return arm
 
 
-def tool_pose(q: Any, arm: PSM | None = None, tool: str = DEFAULT_TOOL, *,
+def tool_pose(q: Any, arm: Any = None, tool: str = DEFAULT_TOOL, *,
               tool_length: float | None = None) -> np.ndarray:
     """The controller's frame 4 (tool roll frame at roll = 0) in the dVRK base frame (..., 4, 4).
 
@@ -247,7 +248,7 @@ def tool_pose(q: Any, arm: PSM | None = None, tool: str = DEFAULT_TOOL, *,
     return _X4 @ _arm(arm).fk(qbar) @ _Y4
 
 
-def frames(q: Any, arm: PSM | None = None, tool: str = DEFAULT_TOOL, *,
+def frames(q: Any, arm: Any = None, tool: str = DEFAULT_TOOL, *,
            tool_length: float | None = None) -> np.ndarray:
     """The package's DH frames ``T_0^i``, i = 0…5, at dVRK joint values, in the dVRK base frame (..., 6, 4, 4).
 
@@ -260,7 +261,7 @@ def frames(q: Any, arm: PSM | None = None, tool: str = DEFAULT_TOOL, *,
 
 
 # ---- limits and gravity ----------------------------------------------------------------------
-def limits(tool: str = DEFAULT_TOOL, *, tool_length: float | None = None) -> JointLimits:
+def limits(tool: str = DEFAULT_TOOL, *, tool_length: float | None = None) -> Any:
     """The dVRK joint limits (``DVRK_LOWER``, ``DVRK_UPPER``, ``DVRK_EFFORT``) in home coordinates q̄.
 
     Bounds go through the affine map and are re-sorted per joint (a − sign swaps them);
@@ -269,7 +270,7 @@ def limits(tool: str = DEFAULT_TOOL, *, tool_length: float | None = None) -> Joi
     """
     s = _offset(tool, tool_length)
     a, b = DVRK_LOWER * _S + s, DVRK_UPPER * _S + s
-    return JointLimits(lower=np.minimum(a, b), upper=np.maximum(a, b), effort=DVRK_EFFORT.copy(), names=JOINT_NAMES)
+    return _psm.JointLimits(lower=np.minimum(a, b), upper=np.maximum(a, b), effort=DVRK_EFFORT.copy(), names=JOINT_NAMES)
 
 
 def g0_from_dvrk(g_dvrk: Any = DVRK_GRAVITY) -> np.ndarray:

@@ -54,7 +54,7 @@ import numpy as np
 
 from ._io import atomic_write_text
 from .links import LinkInertial, default_links
-from .psm import DEFAULT_G0, PSM, Geometry, JointLimits
+from .psm import DEFAULT_G0, DEFAULT_LIMITS, PSM, Geometry, JointLimits
 
 __all__ = ["ParamsError", "load_params", "parse_params", "dumps", "save_params", "TOP_KEYS"]
 
@@ -162,7 +162,7 @@ def _geometry(where: str, x: Any) -> Geometry:
 
 def _limits(where: str, x: Any) -> JointLimits:
     x = _table(where, "limits", x, _LIMIT_KEYS)
-    default = JointLimits()
+    default = DEFAULT_LIMITS
     values = {k: _array(where, f"limits.{k}", x[k], (3,)) if k in x else getattr(default, k) for k in _LIMIT_KEYS}
     try:
         return JointLimits(**values)

@@ -86,15 +86,15 @@ class Geometry:
 class JointLimits:
     """Position limits (home coordinates q̄) and effort limits of the actuated joints.
 
-    ``lower``, ``upper``: rad, rad, m. ``effort``: N·m, N·m, N. Defaults: the dVRK
-    Classic PSM (sawIntuitiveResearchKit ``PSM.json``, SPEC §11) passed through the dVRK's
-    joint map for the Large Needle Driver (:mod:`dvrk_model.dvrk`): insertion
+    ``lower``, ``upper``: rad, rad, m. ``effort``: N·m, N·m, N. :data:`DEFAULT_LIMITS`: the
+    dVRK Classic PSM (sawIntuitiveResearchKit ``PSM.json``, SPEC §11) passed through the dVRK's
+    joint map for the Large Needle Driver (:func:`dvrk_model.dvrk.limits`): insertion
     [0, 0.24] m of the dVRK is [−0.0156, 0.2244] m past the RCM.
     """
 
-    lower: np.ndarray = field(default_factory=lambda: np.array([-1.588, -0.925025, -0.0156]))
-    upper: np.ndarray = field(default_factory=lambda: np.array([1.588, 0.925025, 0.2244]))
-    effort: np.ndarray = field(default_factory=lambda: np.array([3.316101, 3.316101, 9.877926]))
+    lower: np.ndarray
+    upper: np.ndarray
+    effort: np.ndarray
     names: tuple[str, ...] = ACTUATED
 
     def __post_init__(self) -> None:
@@ -182,7 +182,9 @@ def actuation_regressor(qbar_d: np.ndarray, qbar_dd: np.ndarray) -> np.ndarray:
     return out.reshape(batch + (N_ACTUATED, -1))
 
 
-DEFAULT_LIMITS = JointLimits()
+from .dvrk import limits as _dvrk_limits  # noqa: E402  (dvrk.py reads JointLimits from this module)
+
+DEFAULT_LIMITS = _dvrk_limits()
 
 # Polar (R R P) equivalent seen from the RCM, in home coordinates (SPEC §6): q = q̄.
 POLAR_CHAIN = Chain((DHRow(0, np.pi, 0, np.pi / 2, "R"),
