@@ -53,6 +53,7 @@ from ._report import CheckRow
 from .dh import Chain
 from .dynamics import ChainModel
 from .links import LinkInertial
+from .se3 import frame_change, homogeneous, inverse, rotation_angle
 
 __all__ = ["DHFit", "fit_dh", "compare", "MAX_OFFSET_REFINEMENT", "FIT_TOL"]
 
@@ -115,42 +116,12 @@ class DHFit:
 
 # --- small SE(3) helpers ---------------------------------------------------------------------------
 
-def _se3(R: np.ndarray, p: np.ndarray) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, :3], T[:3, 3] = R, p
-    return T
-
-
-def _inv(T: np.ndarray) -> np.ndarray:
-    """Inverse of homogeneous transforms (..., 4, 4)."""
-    R, p = T[..., :3, :3], T[..., :3, 3]
-    out = np.zeros_like(T)
-    out[..., :3, :3] = np.swapaxes(R, -1, -2)
-    out[..., :3, 3] = -(np.swapaxes(R, -1, -2) @ p[..., None])[..., 0]
-    out[..., 3, 3] = 1.0
-    return out
-
-
-def _rotation_angle(R: np.ndarray) -> np.ndarray:
-    """Angle [rad] of rotation matrices (..., 3, 3), accurate for small and large angles."""
-    c = (np.trace(R, axis1=-2, axis2=-1) - 1) / 2
-    w = np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1)
-    return np.arctan2(np.linalg.norm(w, axis=-1) / 2, c)
-
-
 def _rodrigues(w: np.ndarray) -> np.ndarray:
     th = float(np.linalg.norm(w))
     K = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
     if th < 1e-12:
         return np.eye(3) + K
     return np.eye(3) + np.sin(th) / th * K + (1 - np.cos(th)) / th**2 * K @ K
-
-
-def _frame_change(T: np.ndarray, T0: np.ndarray) -> tuple[float, float]:
-    """Largest translation [m] and rotation [rad] between transforms T (..., 4, 4) and T0 (4, 4)."""
-    D = _inv(T0) @ T
-    dp = np.abs(T[..., :3, 3] - T0[:3, 3]).max(initial=0.0)
-    return float(dp), float(_rotation_angle(D[..., :3, :3]).max(initial=0.0))
 
 
 # --- reading the Pinocchio model -------------------------------------------------------------------
@@ -260,7 +231,7 @@ def _register(zd: np.ndarray, od: np.ndarray, u: np.ndarray, c: np.ndarray, kind
         p = np.linalg.lstsq(A, y, rcond=1e-10)[0]
     else:
         p = np.zeros(3)
-    B = _se3(R, p)
+    B = homogeneous(R, p)
     return B, *_axis_errors(B, zd, od, u, c, kinds, upto)
 
 
@@ -284,7 +255,7 @@ def _refine(chain: Chain, signs: np.ndarray, offsets: np.ndarray, B: np.ndarray,
     kinds = chain.joints
 
     def residual(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        Bx = _se3(_rodrigues(x[:3]) @ B[:3, :3], B[:3, 3] + x[3:6])
+        Bx = homogeneous(_rodrigues(x[:3]) @ B[:3, :3], B[:3, 3] + x[3:6])
         o = offsets.copy()
         o[free] += x[6:]
         zd, od = _dh_axes(chain, signs, o)
@@ -414,17 +385,17 @@ def fit_dh(model: Any, chain: Chain, joints: Sequence[str], tool: str | None = N
     idx_v = [int(model.joints[j].idx_v) for j in ids]
     T0, Tt0 = _pin_frames(model, ids, idx_q, np.zeros((1, n)), tool_id)
     F0 = chain.frames(o)
-    X = _inv(T0[0]) @ B @ F0[1:]
-    E = _inv(B @ F0[-1]) @ Tt0[0] if tool_id is not None else np.eye(4)
+    X = inverse(T0[0]) @ B @ F0[1:]
+    E = inverse(B @ F0[-1]) @ Tt0[0] if tool_id is not None else np.eye(4)
     rng = np.random.default_rng(seed)
     q = _random_q(model, ids, chain, rng, samples)
     Ts, Tt = _pin_frames(model, ids, idx_q, q, tool_id)
     F = chain.frames(s * q + o)
     var = np.zeros((n + 1, 2))
     for i in range(n):
-        var[i] = _frame_change(_inv(Ts[:, i]) @ B @ F[:, i + 1], X[i])
+        var[i] = frame_change(inverse(Ts[:, i]) @ B @ F[:, i + 1], X[i])
     if tool_id is not None:
-        var[n] = _frame_change(_inv(B @ F[:, -1]) @ Tt, E)
+        var[n] = frame_change(inverse(B @ F[:, -1]) @ Tt, E)
     if var.max() > tol or max(ang.max(), dist.max()) > tol:
         s_ok, fail = _search_signs(chain, s, o, u, c, tol)
         if s_ok is None:
@@ -493,8 +464,8 @@ def _misfit(model: Any, chain: Chain, names: list[str], ids: list[int], k: int, 
     q = np.concatenate([np.zeros((1, chain.n)),
                         _random_q(model, ids, chain, np.random.default_rng(seed), samples)])
     Ts, _ = _pin_frames(model, ids, idx_q, q, None)
-    Xk = _inv(Ts[:, k - 1]) @ B @ chain.frames(s * q + o)[:, k]
-    dm, dr = _frame_change(Xk[1:], Xk[0])
+    Xk = inverse(Ts[:, k - 1]) @ B @ chain.frames(s * q + o)[:, k]
+    dm, dr = frame_change(Xk[1:], Xk[0])
     return (f"joint {k} ({names[k - 1]}): DH row does not fit the URDF: the transform to DH frame {k} "
             f"varies by {dm:.3g} m / {dr:.3g} rad over {samples} random configurations "
             f"(the axis of joint {k} is {ang:.3g} rad / {dist:.3g} m away from z_{k - 1} of DH rows 1…{k - 1}; "
@@ -557,8 +528,8 @@ def compare(fit: DHFit, model: Any, *, samples: int = 100, seed: int = 0, tolera
         rows.append(CheckRow(prefix + f"FK position of {fit.tool_frame!r} vs Pinocchio",
                              float(np.abs(fk[:, :3, 3] - Tt[:, :3, 3]).max()), tolerance, "m"))
         rows.append(CheckRow(prefix + f"FK orientation of {fit.tool_frame!r} vs Pinocchio",
-                             float(_rotation_angle(_inv(Tt)[:, :3, :3] @ fk[:, :3, :3]).max()), tolerance, "rad"))
-    var = max(max(_frame_change(_inv(Ts[:, i]) @ T_dh[:, i + 1], fit.link_frames[i])) for i in range(n))
+                             float(rotation_angle(inverse(Tt)[:, :3, :3] @ fk[:, :3, :3]).max()), tolerance, "rad"))
+    var = max(max(frame_change(inverse(Ts[:, i]) @ T_dh[:, i + 1], fit.link_frames[i])) for i in range(n))
     rows.append(CheckRow(prefix + "URDF link frame → DH frame i constant", var, tolerance,
                          f"all {n} links, m / rad"))
     return rows

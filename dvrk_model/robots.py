@@ -44,7 +44,8 @@ import numpy as np
 from ._cli import OneLineParser, nonneg_int
 from ._report import CheckRow, all_passed, format_table, rows_to_json
 from .dh import Chain, DHRow
-from .dh_fit import FIT_TOL, DHFit, _frame_change, compare, fit_dh
+from .dh_fit import FIT_TOL, DHFit, compare, fit_dh
+from .se3 import frame_change
 
 __all__ = ["RobotSpec", "ROBOTS", "ur_chain", "urdf_path", "load_model", "fit_robot", "robot_report", "main"]
 
@@ -151,8 +152,8 @@ def robot_report(name: str, samples: int = 100, seed: int = 0) -> list[CheckRow]
     data = model.createData()
     pin.framesForwardKinematics(model, data, pin.neutral(model))
     base = np.array(data.oMf[model.getFrameId(spec.base)].homogeneous)
-    d_base = max(_frame_change(fit.base, base))
-    d_tool = max(_frame_change(fit.tool, np.eye(4)))
+    d_base = max(frame_change(fit.base, base))
+    d_tool = max(frame_change(fit.tool, np.eye(4)))
     s, o = fit.signs, fit.offsets
     rows = [
         CheckRow("DH table fits the URDF (joint axes registered)", float(max(fit.axis_error.max(),
