@@ -187,15 +187,17 @@ class TreeModel:
         frames = self.chain.frames(self._state(q=q)["q"])
         m, h = self._pi[:, 0], self._pi[:, 1:4]
         mpc = (frames[..., 1:, :3, :3] @ h[..., None])[..., 0] + m[:, None] * frames[..., 1:, :3, 3]
-        U = -np.einsum("...ik,k->...", mpc, self.g0)
-        return finite_result("potential_energy", U, q=q)
+        with np.errstate(all="ignore"):
+            U = -np.einsum("...ik,k->...", mpc, self.g0)
+        return finite_result("TreeModel.potential_energy", U, q=q, g0=self.g0, parameters=self._pi)
 
     def kinetic_energy(self, q: Any, qd: Any) -> np.ndarray:
         """``T = ½ q̇ᵀ B(q) q̇`` [J] (..., )."""
         s = self._state(q=q, qd=qd)
         B = self.mass_matrix(s["q"])
-        T = 0.5 * np.einsum("...i,...ij,...j->...", s["qd"], B, s["qd"])
-        return finite_result("kinetic_energy", T, **s)
+        with np.errstate(all="ignore"):
+            T = 0.5 * np.einsum("...i,...ij,...j->...", s["qd"], B, s["qd"])
+        return finite_result("TreeModel.kinetic_energy", T, **s, parameters=self._pi)
 
     def regressor(self, q: Any, qd: Any, qdd: Any) -> np.ndarray:
         """The regressor ``Y`` (..., n, 10 n): ``rnea(q, qd, qdd) = Y @ parameters.ravel()``."""

@@ -34,7 +34,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ._validate import as_finite_scalar, as_float_array, batch_shape, finite_result
+from ._validate import SCALE_MAX, as_finite_scalar, as_float_array, as_scale, batch_shape, finite_result
 from .dh import Chain, DHRow, Tree, frame_jacobian
 from .dynamics import TreeModel
 from .links import LinkInertial, default_links, is_physical
@@ -72,14 +72,16 @@ class Geometry:
     gamma: float = 0.2706
 
     def __post_init__(self) -> None:
-        for name in ("b", "e", "sigma", "gamma"):
-            object.__setattr__(self, name, as_finite_scalar(f"Geometry.{name}", getattr(self, name)))
-        if self.b <= 0:
-            raise ValueError(f"Geometry.b must be > 0 m (length of the parallelogram's short side); got {self.b}")
-        if self.e <= 0:
-            raise ValueError(f"Geometry.e must be > 0 m (length of the parallelogram's long side); got {self.e}")
-        if not 0 < self.gamma < np.pi / 2:
-            raise ValueError(f"Geometry.gamma must be in (0, π/2) rad (angle of a right triangle); got {self.gamma}")
+        object.__setattr__(self, "b", as_scale("Geometry.b", self.b, unit="m",
+                                               what="length of the parallelogram's short side"))
+        object.__setattr__(self, "e", as_scale("Geometry.e", self.e, unit="m",
+                                               what="length of the parallelogram's long side"))
+        object.__setattr__(self, "sigma", as_finite_scalar("Geometry.sigma", self.sigma, max_abs=SCALE_MAX))
+        gamma = as_finite_scalar("Geometry.gamma", self.gamma)
+        if not 0 < gamma < np.pi / 2:
+            raise ValueError(f"Geometry.gamma must be in (0, π/2) rad (angle of a right triangle); got {gamma}")
+        object.__setattr__(self, "gamma", as_scale("Geometry.gamma", gamma, unit="rad",
+                                                   what="angle of the tool-holder triangle"))
 
 
 @dataclass(frozen=True, eq=False)
@@ -99,7 +101,7 @@ class JointLimits:
 
     def __post_init__(self) -> None:
         for name in ("lower", "upper", "effort"):
-            arr = as_float_array(f"JointLimits.{name}", getattr(self, name), (N_ACTUATED,)).copy()
+            arr = as_float_array(f"JointLimits.{name}", getattr(self, name), (N_ACTUATED,), max_abs=SCALE_MAX).copy()
             arr.flags.writeable = False
             object.__setattr__(self, name, arr)
         names = tuple(self.names)
@@ -137,7 +139,7 @@ class Actuation:
 
     def __post_init__(self) -> None:
         for name in ACTUATION_TERMS:
-            arr = as_float_array(f"Actuation.{name}", getattr(self, name), (N_ACTUATED,)).copy()
+            arr = as_float_array(f"Actuation.{name}", getattr(self, name), (N_ACTUATED,), max_abs=SCALE_MAX).copy()
             if name != "offset" and np.any(arr < 0):
                 j = int(np.flatnonzero(arr < 0)[0])
                 raise ValueError(f"Actuation.{name}[{j}] ({ACTUATED[j]}) must be >= 0; got {arr[j]}")
@@ -418,10 +420,11 @@ class PSM:
         """Validate the states, evaluate ``name`` on the evaluator; a non-finite result raises ValueError."""
         s = self._states(**arrays)
         try:
-            out = getattr(self._ev, name)(*s.values())
+            with np.errstate(all="ignore"):
+                out = getattr(self._ev, name)(*s.values())
         except (OverflowError, FloatingPointError):      # the generated code's math path
             out = np.full(N_ACTUATED, np.inf)
-        return finite_result(f"PSM.{name}", out, **s)
+        return finite_result(f"PSM.{name}", out, **s, g0=self.g0, parameters=self.parameters)
 
     def rnea(self, qbar: Any, qbar_d: Any, qbar_dd: Any) -> np.ndarray:
         """Reduced rigid-body inverse dynamics ``τ̄ = Aᵀ τ(A q̄ + c, A q̄̇, A q̄̈)`` (..., 3): N·m, N·m, N.
@@ -470,14 +473,17 @@ class PSM:
 
     def potential_energy(self, qbar: Any) -> np.ndarray:
         """Potential energy ``U = −Σ m_k g0ᵀ p_Ck`` [J] (...,), zero with every CoM at the RCM."""
-        return self.full.potential_energy(self.joint_map(qbar))
+        with np.errstate(all="ignore"):
+            U = self.full.potential_energy(self.joint_map(qbar))
+        return finite_result("PSM.potential_energy", U, qbar=qbar, g0=self.g0, parameters=self.parameters)
 
     def kinetic_energy(self, qbar: Any, qbar_d: Any) -> np.ndarray:
         """Kinetic energy ``½ q̄̇ᵀ (B̄ + I_a) q̄̇`` [J] (...,) (rotor inertia included)."""
         s = self._states(qbar=qbar, qbar_d=qbar_d)
         B = self.mass_matrix(s["qbar"]) + np.diag(self.actuation.armature)
-        T = 0.5 * np.einsum("...i,...ij,...j->...", s["qbar_d"], B, s["qbar_d"])
-        return finite_result("PSM.kinetic_energy", T, **s)
+        with np.errstate(all="ignore"):
+            T = 0.5 * np.einsum("...i,...ij,...j->...", s["qbar_d"], B, s["qbar_d"])
+        return finite_result("PSM.kinetic_energy", T, **s, g0=self.g0, parameters=self.parameters)
 
     def dissipated_power(self, qbar_d: Any) -> np.ndarray:
         """Power [W] (...,) that joint friction takes out of the arm at ``qbar_d`` (≥ 0)."""
