@@ -1,18 +1,84 @@
 """Input checks shared by the whole package (numpy only).
 
 Every public function passes its array arguments through :func:`as_float_array`
-so that a wrong shape, a NaN or an infinity is reported with the argument's
-name, the shape that was expected and what was received — never propagated as
-a silent NaN.
+(and its scalars through :func:`as_finite_scalar`) so that a wrong shape, a NaN, an
+infinity, a complex number or an integer too large for float64 is reported as a
+``ValueError`` with the argument's name, what was expected and what was received —
+never propagated as a silent NaN, truncated to its real part, or raised as
+``OverflowError``. The checks run under ``np.errstate(all="ignore")``: a value they
+reject never prints a ``RuntimeWarning`` before the error.
+
+Lengths and angles that enter products (the geometry) go through :func:`as_scale`:
+positive and within ``[SCALE_MIN, SCALE_MAX]`` = [1e-100, 1e100], so that a product of
+three of them stays a normal, finite float64 (``b = 5e-324`` or ``gamma = 1e-300``
+would otherwise underflow to 0 and come back as an unnamed NaN; ``b = 1e308``
+overflows in the URDF).
+
+Messages quote user-controlled text with :func:`quote` (``repr`` when the text holds
+anything but plain printable characters), so a name with a line break cannot add
+lines to a message; :func:`brief` is a bounded ``repr`` of any value.
 """
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+import math
+import reprlib
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
-__all__ = ["as_float_array", "as_finite_scalar", "batch_shape", "is_symbolic"]
+__all__ = [
+    "FLOAT_MAX",
+    "SCALE_MAX",
+    "SCALE_MIN",
+    "as_finite_scalar",
+    "as_float_array",
+    "as_scale",
+    "batch_shape",
+    "brief",
+    "finite_result",
+    "is_symbolic",
+    "one_line",
+    "quote",
+]
+
+SCALE_MIN = 1e-100   # smallest magnitude accepted by as_scale: (1e-100)³ = 1e-300 is still a normal float64
+SCALE_MAX = 1e100    # largest: (1e100)³ = 1e300 is still finite
+FLOAT_MAX = float(np.finfo(float).max)   # 1.7976931348623157e308
+
+_repr = reprlib.Repr()
+_repr.maxstring = _repr.maxother = 60
+_repr.maxlist = _repr.maxtuple = _repr.maxdict = _repr.maxset = 6
+_repr.maxlevel = 3
+_repr.maxlong = 40
+
+
+def brief(value: Any) -> str:
+    """A short one-line ``repr`` of ``value`` (≤ ~100 characters, nested containers cut at depth 3)."""
+    try:
+        text = _repr.repr(value)
+    except Exception:  # noqa: BLE001 - a __repr__ that fails (or recurses) must not hide the real error
+        text = f"<{type(value).__name__}>"
+    return one_line(text)
+
+
+def quote(text: Any) -> str:
+    """``text`` as it should appear in a message: unchanged if it is plain (non-empty, printable,
+    no quotes, backslashes or surrounding blanks), otherwise its ``repr`` (newlines, control
+    and bidi characters escaped). Use it for joint names, keys and file paths."""
+    s = str(text)
+    if s and s.isprintable() and s == s.strip() and not any(c in s for c in "'\"\\"):
+        return s
+    return repr(s)
+
+
+def one_line(text: str) -> str:
+    """``text`` with every line break (as ``str.splitlines`` counts them) and other control
+    character escaped, so it prints as exactly one line."""
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() or c == " " else repr(c)[1:-1] for c in text)
 
 
 def is_symbolic(*arrays: Any) -> bool:
@@ -24,6 +90,35 @@ def _shape_str(shape: Sequence[int | None]) -> str:
     return "(" + ", ".join("N" if s is None else str(s) for s in shape) + (",)" if len(shape) == 1 else ")")
 
 
+def _has_complex(arr: np.ndarray) -> bool:
+    if arr.dtype.kind == "c":
+        return True
+    return arr.dtype == object and any(isinstance(v, (complex, np.complexfloating)) for v in arr.flat)
+
+
+def _to_float(name: str, value: Any, expected: str) -> np.ndarray:
+    """``value`` as a float64 array; ValueError (never OverflowError, TypeError or a ComplexWarning)."""
+    if isinstance(value, np.ndarray) and value.dtype == np.float64:
+        return value
+    try:
+        raw = value if isinstance(value, np.ndarray) else np.asarray(value)
+    except (TypeError, ValueError, OverflowError) as exc:   # ragged nesting, unconvertible objects
+        raise ValueError(f"{name} must be a real array of shape {expected}; got {brief(value)} "
+                         f"({one_line(str(exc))})") from None
+    if _has_complex(raw):
+        raise ValueError(f"{name} must be real; got a complex value ({brief(value)}): pass the real part "
+                         "explicitly if that is what you mean")
+    try:
+        with np.errstate(all="ignore"):
+            return raw.astype(float)
+    except OverflowError:
+        raise ValueError(f"{name} holds a number too large for float64 (|x| <= {FLOAT_MAX:.4g}); "
+                         f"got {brief(value)}") from None
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a real array of shape {expected}; got {brief(value)} "
+                         f"({one_line(str(exc))})") from None
+
+
 def as_float_array(
     name: str,
     value: Any,
@@ -31,49 +126,88 @@ def as_float_array(
     *,
     batch: bool = False,
     allow_object: bool = False,
+    max_abs: float | None = None,
 ) -> np.ndarray:
-    """Return ``value`` as an array of trailing shape ``shape``, or raise ``ValueError``.
+    """Return ``value`` as a float64 array of trailing shape ``shape``, or raise ``ValueError``.
 
     Parameters
     ----------
     name : argument name used in the error message.
-    value : array-like.
+    value : array-like of real numbers (complex values are refused, not truncated; Python
+        integers beyond float64's range are refused, not raised as ``OverflowError``).
     shape : the required trailing shape, e.g. ``(3,)``.
     batch : if True, any number of leading batch axes is accepted
         (shape ``(..., *shape)``); otherwise the shape must be exactly ``shape``.
     allow_object : if True, numpy object arrays (symbolic entries) pass unchanged
         apart from the shape check; finiteness cannot be checked for them.
+    max_abs : if given, every entry must satisfy ``|x| <= max_abs``.
     """
+    shape = tuple(shape)
+    expected = ("(..., " + ", ".join(map(str, shape)) + ")") if batch else _shape_str(shape)
     if allow_object and isinstance(value, np.ndarray) and value.dtype == object:
         arr = value
     else:
-        try:
-            arr = np.asarray(value, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"{name} must be a real array of shape {_shape_str(shape)}; got {value!r} ({exc})") from None
-    shape = tuple(shape)
+        arr = _to_float(name, value, expected)
     ok = arr.shape[arr.ndim - len(shape):] == shape if batch else arr.shape == shape
     if batch and arr.ndim < len(shape):
         ok = False
     if not ok:
-        expected = ("(..., " + ", ".join(map(str, shape)) + ")") if batch else _shape_str(shape)
         raise ValueError(f"{name} must have shape {expected}; got shape {arr.shape}")
-    if arr.dtype != object and not np.all(np.isfinite(arr)):
-        bad = np.argwhere(~np.isfinite(arr))[0]
-        raise ValueError(
-            f"{name} must be finite; got {arr[tuple(bad)]} at index {tuple(int(i) for i in bad)}"
-        )
+    if arr.dtype != object:
+        finite = np.isfinite(arr)
+        if not finite.all():
+            bad = np.argwhere(~finite)[0]
+            raise ValueError(
+                f"{name} must be finite; got {arr[tuple(bad)]} at index {tuple(int(i) for i in bad)}")
+        if max_abs is not None and arr.size and np.abs(arr).max() > max_abs:
+            bad = np.unravel_index(int(np.argmax(np.abs(arr))), arr.shape)
+            raise ValueError(f"{name} must have entries of magnitude <= {max_abs:g}; got {arr[bad]:g} "
+                             f"at index {tuple(int(i) for i in bad)}")
     return arr
 
 
-def as_finite_scalar(name: str, value: Any) -> float:
-    """Return ``value`` as a finite float, or raise ``ValueError`` naming ``name``."""
+def as_finite_scalar(name: str, value: Any, *, max_abs: float | None = None) -> float:
+    """Return ``value`` as a finite float, or raise ``ValueError`` naming ``name``.
+
+    Refused: non-numbers, complex numbers, NaN, ±inf, integers beyond float64's range,
+    arrays of more than one element, and (if given) ``|value| > max_abs``.
+    """
+    if isinstance(value, np.ndarray):
+        if value.size != 1:
+            raise ValueError(f"{name} must be a single real number; got an array of shape {value.shape}")
+        value = value.reshape(()).item() if value.dtype != object else value.reshape(())[()]
+    if isinstance(value, (complex, np.complexfloating)):
+        raise ValueError(f"{name} must be a real number; got the complex number {value!r}")  # noqa: TRY004
     try:
-        x = float(value)
+        with np.errstate(all="ignore"):
+            x = float(value)
+    except OverflowError:
+        raise ValueError(f"{name} is too large for float64 (|x| <= {FLOAT_MAX:.4g}); got {brief(value)}") from None
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a real number; got {value!r}") from None
-    if not np.isfinite(x):
+        raise ValueError(f"{name} must be a real number; got {brief(value)}") from None
+    if not math.isfinite(x):
         raise ValueError(f"{name} must be finite; got {x}")
+    if max_abs is not None and abs(x) > max_abs:
+        raise ValueError(f"{name} must have magnitude <= {max_abs:g}; got {x:g}")
+    return x
+
+
+def as_scale(name: str, value: Any, *, unit: str = "", what: str = "",
+             lower: float = SCALE_MIN, upper: float = SCALE_MAX) -> float:
+    """A positive length/angle/mass that enters products: finite, ``> 0`` and in ``[lower, upper]``.
+
+    ``unit`` (e.g. ``"m"``) and ``what`` (e.g. ``"length of the parallelogram's short side"``)
+    go into the message: ``"Geometry.b must be > 0 m (length …); got -1.0"``, or for a
+    subnormal/huge value ``"Geometry.b must be between 1e-100 and 1e+100 m (length …) …; got 5e-324"``.
+    """
+    x = as_finite_scalar(name, value)
+    u = f" {unit}" if unit else ""
+    w = f" ({what})" if what else ""
+    if x <= 0:
+        raise ValueError(f"{name} must be > 0{u}{w}; got {x!r}")
+    if not lower <= x <= upper:
+        raise ValueError(f"{name} must be between {lower:g} and {upper:g}{u}{w}: beyond that float64 products "
+                         f"underflow to 0 or overflow; got {x!r}")
     return x
 
 
@@ -92,14 +226,32 @@ def batch_shape(**arrays: tuple[np.ndarray, int]) -> tuple[int, ...]:
         raise ValueError(f"batch shapes do not broadcast: {desc}") from None
 
 
+def _max_abs(v: Any) -> float | None:
+    try:
+        with np.errstate(all="ignore"):
+            a = np.abs(np.asarray(v, dtype=float))
+        return float(np.nanmax(a)) if a.size and not np.all(np.isnan(a)) else 0.0
+    except (TypeError, ValueError, OverflowError):
+        return None
+
+
 def finite_result(what: str, out: np.ndarray, **inputs: Any) -> np.ndarray:
     """Return ``out`` if it is finite; otherwise raise ``ValueError`` naming ``what`` and the inputs.
 
     Finite inputs can still overflow float64 (e.g. a velocity of 1e200 rad/s squared);
-    this turns that into an error instead of a silent NaN/inf.
+    this turns that into an error instead of a silent NaN/inf. Pass every input the
+    result depends on — the state (``q=…, qd=…``) AND the model's numbers (``g0=…``,
+    ``parameters=…``, ``geometry=…``): the message lists them largest first, so the one
+    that overflowed is named first. Object (symbolic) results are returned unchecked.
     """
-    if np.all(np.isfinite(out)):
+    out_arr = np.asarray(out)
+    if out_arr.dtype == object or np.all(np.isfinite(out_arr)):
         return out
-    sizes = ", ".join(f"max |{k}| = {np.max(np.abs(np.asarray(v, dtype=float))):.3g}" for k, v in inputs.items())
-    raise ValueError(f"{what} overflowed float64 (non-finite result) for {sizes}; the inputs are far outside "
-                     "any physical range")
+    sizes = [(k, _max_abs(v)) for k, v in inputs.items()]
+    sizes.sort(key=lambda kv: -1.0 if kv[1] is None else kv[1], reverse=True)
+    desc = ", ".join(f"max |{k}| = {'?' if m is None else f'{m:.3g}'}" for k, m in sizes)
+    bad = np.argwhere(~np.isfinite(out_arr))[0]
+    where = f" (entry {tuple(int(i) for i in bad)} is {out_arr[tuple(bad)]})" if out_arr.ndim else ""
+    raise ValueError(f"{what} overflowed float64 (non-finite result{where})"
+                     + (f" for {desc}" if desc else "")
+                     + "; the inputs are far outside any physical range")

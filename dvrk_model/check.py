@@ -2,35 +2,53 @@
 
 ``python -m dvrk_model.check`` prints one row per comparison (largest error over
 the sampled states, the tolerance, pass/FAIL) and exits 0 only if every row
-passes. The same functions are used by the tests.
+passes (1 if one fails, 2 on bad input). The same functions are used by the tests.
+``--bodies dvrk`` (default: the real mechanism's tree) or ``--bodies notes`` (the notes' chain).
 
 States: the home state (q̄ = q̄̇ = q̄̈ = 0) plus ``samples`` random states with q̄
 uniform within the joint limits, q̄̇ uniform in ±:data:`VELOCITY_SCALE` and q̄̈
 in ±:data:`ACCEL_SCALE` (dVRK-like speeds), drawn with
 ``np.random.default_rng(seed)``.
 
-Rows (errors are the largest absolute difference, SI units):
+The URDF is in the dVRK's joint values and base frame (:mod:`dvrk_model.urdf`); every
+Pinocchio and yourdfpy result is brought back to q̄ and DH frame 0 through
+:class:`dvrk_model._pin.Readings` (signs, permutations, the rotation X: exact maps), and
+compared there. Rows (errors are the largest absolute difference, SI units):
 
 - ``SPEC §…``: identities of the model itself (RCM, p5 = p4 + d5 z4, full DH =
   polar DH, home pose), SPEC §4–§6;
-- ``pin mimic: …``: Pinocchio reading the URDF with ``mimic=True`` (nq = 3):
-  tool-frame pose and Jacobian, the rcm frame, every link frame (against the DH
-  frames: the geometry, which the tool pose does not depend on, SPEC §6), ``rnea``, ``crba`` (WORLD convention),
-  ``nonLinearEffects − computeGeneralizedGravity`` against C̄ q̄̇, gravity,
-  forward dynamics ``solve(M, τ − nle)``, joint limits;
-- ``pin 5-joint: …``: the same URDF read without mimic (5 serial joints at ``A q̄``):
-  the home-offset mapping (same tool pose), its dynamics against the 5-joint
-  Newton–Euler chain and, projected with A, against the mimic reading, and
-  ``computeCoriolisMatrix`` projected with A against :meth:`PSM.coriolis`;
-- ``yourdfpy: …``: tool-frame and rcm-frame poses with the mimic joints driven from q̄;
-- ``generated code: …``: the closed forms that :class:`PSM` evaluates by default
-  (:mod:`dvrk_model.generated.psm_dynamics`) against the hand-written recursion.
+- ``pin mimic: …``: Pinocchio reading the URDF with ``mimic=True`` (nq = 3, the dVRK's
+  joint values): tool-frame pose and Jacobian, the rcm frame, every body's link frame
+  (against the DH frames: the geometry, which the tool pose does not depend on, SPEC §6),
+  ``rnea``, ``crba`` (WORLD convention), ``nonLinearEffects − computeGeneralizedGravity``
+  against C̄ q̄̇, gravity, forward dynamics ``solve(M + armature, τ − nle − friction)``,
+  joint limits, the URDF's ``damping``/``friction`` against ``arm.actuation``, and ``rnea`` with
+  ``model.armature`` set to the arm's (Pinocchio's rnea and crba add it) plus the friction
+  Pinocchio read from the URDF (``friction · sign(u̇) + damping · u̇``) against
+  ``actuator_forces − offset`` (the offset is the one term neither URDF nor Pinocchio has);
+- ``pin tree: …``: the same URDF read without mimic (one joint per coupled body, at
+  ``A_u u``): the zero-pose mapping (same tool pose), its dynamics against the tree's
+  Newton–Euler and, projected with A, against the mimic reading, ``computeCoriolisMatrix``
+  projected with A against :meth:`PSM.coriolis`, and the linear parameters: Pinocchio's
+  dynamic parameters against the package's moved into the link frames
+  (:func:`dvrk_model.urdf.parameter_frame_matrix`), Pinocchio's regressor times them against
+  its ``rnea``, and ``Aᵀ Y`` against the rigid-body columns of :meth:`PSM.regressor`;
+- ``friction: …``: ``actuator_forces − rnea`` against armature and friction computed here
+  from ``arm.actuation``, and ``regressor @ parameters = actuator_forces`` — both on the arm
+  and on the same arm with :data:`PROBE_ACTUATION` (so that they test something when the
+  arm has no friction);
+- ``yourdfpy: …``: tool-frame and rcm-frame poses with the mimic joints driven from the
+  dVRK's joint values;
+- ``generated code: …``: the closed forms (:mod:`dvrk_model.generated.psm_dynamics`) against
+  the hand-written recursion — skipped, with the reason, when the generated backend cannot
+  evaluate the arm (:func:`generated_unavailable`).
 
 The rows against Pinocchio and yourdfpy always use the hand-written Newton–Euler
 (``PSM(backend="newton-euler")``), whatever backend the arm passed in uses.
 
 See SPEC §10 for the Pinocchio 4.1.0 mimic bugs these rows avoid (:mod:`dvrk_model._pin`).
-Gravity ``g0`` (m/s², base frame) is the model's; the URDF does not carry it.
+Gravity ``g0`` (m/s², frame 0) is the model's; the URDF does not carry it (Pinocchio gets
+``X g0`` in ``base_link``).
 """
 
 from __future__ import annotations
@@ -39,41 +57,49 @@ import io
 import sys
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
-from typing import Any, Iterable
+from typing import Any, Callable, Iterable
 
 import numpy as np
 
 from ._cli import OneLineParser, nonneg_int
 from ._report import CheckRow, all_passed, format_table, rows_to_json
-from .psm import PSM
+from .model import BODY_SETS, N_ACTUATED, TOOL_BODY
+from .psm import PSM, Actuation
 from .urdf import (
-    ACTUATED_JOINTS,
     BASE_LINK,
     DEFAULT_VELOCITY,
-    JOINT_NAMES,
-    LINK_NAMES,
-    MIMIC_JOINTS,
+    FRAME0_LINK,
+    LIMIT_DECIMALS,
+    NAME_SETS,
     RCM_FRAME,
     TOOL_TIP,
-    link_frame_offsets,
+    JointLayout,
+    joint_layout,
+    link_offsets,
     urdf_string,
 )
 
 __all__ = [
-    "States", "UrdfError", "sample_states", "inspect_urdf", "spec_rows", "pinocchio_rows", "yourdfpy_rows",
-    "generated_rows", "hand_written", "run_checks", "main", "TOL_KINEMATICS", "TOL_DYNAMICS", "TOL_FORWARD_DYNAMICS",
+    "States", "UrdfError", "sample_states", "inspect_urdf", "spec_rows", "pinocchio_rows", "friction_rows",
+    "yourdfpy_rows", "generated_rows", "generated_unavailable", "hand_written", "run_checks", "main",
+    "TOL_KINEMATICS", "TOL_DYNAMICS", "TOL_FORWARD_DYNAMICS", "TOL_LIMITS", "TOL_WRITTEN", "PROBE_ACTUATION",
     "VELOCITY_SCALE", "ACCEL_SCALE", "DEFAULT_SAMPLES",
 ]
 
 # Tolerances: two exact float64 computations of the same quantity (SI units, quantities of order 1–10).
 TOL_KINEMATICS = 1e-12        # m and dimensionless: poses, Jacobians, the RCM point
-TOL_DYNAMICS = 1e-12          # N·m, N, kg·m², kg: torques, inertia and Coriolis matrices
+TOL_DYNAMICS = 1e-12          # N·m, N, kg·m², kg, and regressor entries (m/s², m²/s², ...): torques, matrices
 TOL_FORWARD_DYNAMICS = 1e-11  # rad/s², m/s²: solving with B̄ amplifies rounding by cond(B̄) (~1e2)
-TOL_LIMITS = 0.0              # the URDF's limits are written round-trip exact
+TOL_LIMITS = 10.0 ** -LIMIT_DECIMALS  # rad, m: the URDF's position limits are written rounded to 1e-12
+TOL_WRITTEN = 0.0             # numbers the URDF writes round-trip exact (efforts, damping, friction)
 
 VELOCITY_SCALE = DEFAULT_VELOCITY   # rad/s, rad/s, m/s
 ACCEL_SCALE = (2.0, 2.0, 0.4)       # rad/s², rad/s², m/s²
 DEFAULT_SAMPLES = 100
+#: Friction and rotor inertia the friction rows also run with (dVRK-like magnitudes; N·m, N·m·s/rad,
+#: kg·m² for yaw and pitch, N, N·s/m, kg for insertion).
+PROBE_ACTUATION = Actuation(coulomb=(0.03, 0.05, 0.3), viscous=(0.02, 0.03, 1.5), offset=(0.01, -0.02, 0.4),
+                            armature=(0.01, 0.02, 0.2))
 
 
 class UrdfError(ValueError):
@@ -104,21 +130,24 @@ def sample_states(arm: PSM, samples: int = DEFAULT_SAMPLES, seed: int = 0) -> St
     rng = np.random.default_rng(seed)
     lo, hi = arm.limits.lower, arm.limits.upper
     v, a = np.asarray(VELOCITY_SCALE), np.asarray(ACCEL_SCALE)
-    q = np.vstack([np.zeros(3), rng.uniform(lo, hi, (samples, 3))])
-    qd = np.vstack([np.zeros(3), rng.uniform(-v, v, (samples, 3))])
-    qdd = np.vstack([np.zeros(3), rng.uniform(-a, a, (samples, 3))])
+    z = np.zeros((1, N_ACTUATED))
+    q = np.vstack([z, rng.uniform(lo, hi, (samples, N_ACTUATED))])
+    qd = np.vstack([z, rng.uniform(-v, v, (samples, N_ACTUATED))])
+    qdd = np.vstack([z, rng.uniform(-a, a, (samples, N_ACTUATED))])
     return States(q, qd, qdd)
 
 
 # ---- is this our URDF? -------------------------------------------------------------------------
-def inspect_urdf(text: str) -> None:
-    """Raise :class:`UrdfError` unless ``text`` is a URDF with this project's PSM structure.
+def inspect_urdf(text: str, arm: PSM | None = None) -> str:
+    """Raise :class:`UrdfError` unless ``text`` is a URDF of ``arm``'s bodies (default ``PSM()``).
 
-    Checks the names, types, parents and children of the five joints, the two
-    ``<mimic>`` tags (of ``outer_pitch``) and the fixed ``tool_tip`` and ``rcm``
-    frames; every *value* (origins, multipliers, inertials, limits) is left to
-    the numerical rows, so a wrong value fails a named row instead.
+    Returns the joint names it uses (``"dvrk"`` or ``"outer"``, :data:`dvrk_model.urdf.NAME_SETS`).
+    Checks the name, type, parent and child of every body's joint, which joint each
+    ``<mimic>`` follows, and the fixed ``dh_frame_0``, ``tool_tip`` and ``rcm`` frames; every
+    *value* (origins, axes, multipliers, inertials, limits) is left to the numerical rows, so a
+    wrong value fails a named row instead.
     """
+    arm = PSM(backend="newton-euler") if arm is None else arm
     try:
         root = ET.fromstring(text)
     except ET.ParseError as exc:
@@ -132,29 +161,42 @@ def inspect_urdf(text: str) -> None:
         found = ", ".join(sorted(str(n) for n in joints)[:8]) or "none"
         return UrdfError(f"not a dvrk_model PSM URDF (robot {robot!r}): {reason} (joints found: {found})")
 
-    expected = dict(zip(JOINT_NAMES, ("revolute", "revolute", "revolute", "revolute", "prismatic")))
-    for k, (name, kind) in enumerate(expected.items()):
-        j = joints.get(name)
+    names = next((n for n in NAME_SETS if joint_layout(arm, n).actuated[0] in joints), None)
+    if names is None:
+        raise fail(" or ".join(f"no joint {joint_layout(arm, n).actuated[0]!r}" for n in NAME_SETS))
+    layout = joint_layout(arm, names)
+
+    def link_of(j: ET.Element, tag: str) -> str | None:
+        el = j.find(tag)
+        return None if el is None else el.get("link")
+
+    for uj in layout.joints:
+        j = joints.get(uj.name)
         if j is None:
-            raise fail(f"no joint {name!r}")
-        if j.get("type") != kind:
-            raise fail(f"joint {name!r} must be {kind}"
-                       + (" (Pinocchio reads mimic joints only if revolute)" if name in MIMIC_JOINTS else "")
+            raise fail(f"no joint {uj.name!r} (body {uj.body!r} of the arm's {arm.n} bodies)")
+        if j.get("type") != uj.kind:
+            raise fail(f"joint {uj.name!r} must be {uj.kind}"
+                       + (" (Pinocchio reads mimic joints only if revolute or prismatic)" if uj.mimic else "")
                        + f"; got {j.get('type')!r}")
-        parent, child = (j.find(t).get("link") if j.find(t) is not None else None for t in ("parent", "child"))
-        if (parent, child) != (LINK_NAMES[k], LINK_NAMES[k + 1]):
-            raise fail(f"joint {name!r} must connect {LINK_NAMES[k]!r} to {LINK_NAMES[k + 1]!r}; "
-                       f"got {parent!r} to {child!r}")
+        if (link_of(j, "parent"), link_of(j, "child")) != (uj.parent_link, uj.body):
+            raise fail(f"joint {uj.name!r} must connect {uj.parent_link!r} to {uj.body!r}; "
+                       f"got {link_of(j, 'parent')!r} to {link_of(j, 'child')!r}")
         mimic = j.find("mimic")
-        if name in MIMIC_JOINTS and (mimic is None or mimic.get("joint") != "outer_pitch"):
-            raise fail(f"joint {name!r} must <mimic> 'outer_pitch'")
-        if name not in MIMIC_JOINTS and mimic is not None:
-            raise fail(f"joint {name!r} must not be a mimic joint")
-    for frame, parent in ((TOOL_TIP, LINK_NAMES[5]), (RCM_FRAME, LINK_NAMES[4])):
-        fixed = [j for j in joints.values() if j.get("type") == "fixed" and j.find("child") is not None
-                 and j.find("child").get("link") == frame]
-        if not fixed or fixed[0].find("parent") is None or fixed[0].find("parent").get("link") != parent:
+        if uj.mimic is not None and (mimic is None or mimic.get("joint") != uj.mimic):
+            raise fail(f"joint {uj.name!r} must <mimic> {uj.mimic!r}")
+        if uj.mimic is None and mimic is not None:
+            raise fail(f"joint {uj.name!r} must not be a mimic joint")
+    extra = sorted(str(n) for n, j in joints.items() if j.get("type") != "fixed"
+                   and n not in {uj.name for uj in layout.joints})
+    if extra:
+        raise fail(f"joint {extra[0]!r} is none of the arm's {arm.n} bodies ({arm.body_set} bodies: "
+                   f"{', '.join(b.name for b in arm.bodies)})")
+    tool, holder = arm.bodies[TOOL_BODY].name, arm.bodies[arm.bodies[TOOL_BODY].parent].name
+    for frame, parent in ((FRAME0_LINK, BASE_LINK), (TOOL_TIP, tool), (RCM_FRAME, holder)):
+        fixed = [j for j in joints.values() if j.get("type") == "fixed" and link_of(j, "child") == frame]
+        if not fixed or link_of(fixed[0], "parent") != parent:
             raise fail(f"no fixed frame {frame!r} on {parent!r}")
+    return names
 
 
 # ---- rows ---------------------------------------------------------------------------------------
@@ -173,9 +215,9 @@ def spec_rows(arm: PSM, states: States) -> list[CheckRow]:
     """Identities of SPEC §4–§6 on the model's own kinematics (no URDF involved)."""
     g = arm.geometry
     F = arm.frames(states.qbar)                       # (n, 6, 4, 4)
-    p4, z4, p5 = F[:, 4, :3, 3], F[:, 4, :3, 2], F[:, 5, :3, 3]
-    d5 = arm.joint_map(states.qbar)[:, 4]
-    home = arm.fk(np.zeros(3))
+    p4, z4, p5 = F[:, TOOL_BODY, :3, 3], F[:, TOOL_BODY, :3, 2], F[:, TOOL_BODY + 1, :3, 3]
+    d5 = arm.joint_map(states.qbar)[:, TOOL_BODY]
+    home = arm.fk(np.zeros(N_ACTUATED))
     return [
         _row("SPEC §4: RCM p4 + b cosγ z4 = 0", _err(p4 + g.b * np.cos(g.gamma) * z4, 0 * p4), TOL_KINEMATICS),
         _row("SPEC §4: p5 = p4 + d5 z4", _err(p5, p4 + d5[:, None] * z4), TOL_KINEMATICS),
@@ -196,68 +238,119 @@ def _progress(it: Iterable[Any], show: bool, desc: str) -> Iterable[Any]:
     return tqdm(it, desc=desc, file=sys.stderr, leave=False)
 
 
-def pinocchio_rows(arm: PSM, urdf_xml: str, states: States, progress: bool = False) -> list[CheckRow]:
-    """Pinocchio's two readings of ``urdf_xml`` (mimic and 5-joint) against the model, per state."""
+def _friction(act: Actuation, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+    """Rotor inertia and joint friction (..., 3), written out here from SPEC §13 (not psm's code):
+    ``I_a q̄̈ + f_c sign(q̄̇) + f_v q̄̇ + f_o`` with sign(0) = 0."""
+    out = np.empty(np.broadcast_shapes(np.shape(qd), np.shape(qdd)))
+    for j in range(N_ACTUATED):
+        v, a = qd[..., j], qdd[..., j]
+        coulomb = np.where(v > 0, act.coulomb[j], np.where(v < 0, -act.coulomb[j], 0.0))
+        out[..., j] = act.armature[j] * a + coulomb + act.viscous[j] * v + act.offset[j]
+    return out
+
+
+def _layout_of(arm: PSM, urdf_xml: str) -> JointLayout:
+    try:
+        return joint_layout(arm, inspect_urdf(urdf_xml, arm))
+    except UrdfError:
+        raise
+    except ValueError as exc:
+        raise UrdfError(str(exc)) from None
+
+
+def pinocchio_rows(arm: PSM, urdf_xml: str, states: States, progress: bool = False,
+                   regressor: Callable[..., Any] | None = None) -> list[CheckRow]:
+    """Pinocchio's two readings of ``urdf_xml`` (mimic and tree) against the model, per state.
+
+    ``regressor``: the function that gives Pinocchio's joint torque regressor (default
+    ``pinocchio.computeJointTorqueRegressor``; the tests pass a wrong one).
+    """
     import pinocchio as pin
 
     from . import _pin
 
-    m3, m5 = _pin.build_models(urdf_xml, arm.g0)
-    if (m3.nq, m3.nv, m5.nq) != (3, 3, 5):
-        raise UrdfError(f"Pinocchio reads nq = {m3.nq} (mimic) and {m5.nq} (serial); expected 3 and 5")
-    names3 = [m3.names[i] for i in range(1, m3.njoints)]
-    if [n for n in names3 if n not in MIMIC_JOINTS] != list(ACTUATED_JOINTS):
-        raise UrdfError(f"Pinocchio's actuated joints are {names3}; expected {list(ACTUATED_JOINTS)}")
-    d3, d5 = m3.createData(), m5.createData()
-    tip3, rcm3, tip5 = _pin.frame_id(m3, TOOL_TIP), _pin.frame_id(m3, RCM_FRAME), _pin.frame_id(m5, TOOL_TIP)
-    A = arm.A
+    try:
+        r = _pin.Readings(arm, urdf_xml, _layout_of(arm, urdf_xml))
+    except UrdfError:
+        raise
+    except ValueError as exc:
+        raise UrdfError(str(exc)) from None
+    regressor = pin.computeJointTorqueRegressor if regressor is None else regressor
+    m3, d3, mt, dt = r.mimic, r.mimic_data, r.tree, r.tree_data
+    tip3, rcm3, tipt = _pin.frame_id(m3, TOOL_TIP), _pin.frame_id(m3, RCM_FRAME), _pin.frame_id(mt, TOOL_TIP)
+    links3 = [_pin.body_frame_id(m3, b.name) for b in arm.bodies]
+    A, act = arm.A, arm.actuation
+    moving = list(r.moving)
     q, qd, qdd = states.qbar, states.qbar_d, states.qbar_dd
-    q5, qd5, qdd5 = q @ A.T, qd @ A.T, qdd @ A.T      # the 5-joint URDF's joint vectors (zero = home)
 
     # the hand-written model, batched; URDF link frame k is L_k = T_0^k N_k^-1 (dvrk_model.urdf)
     T_ref, J_ref = arm.fk(q), arm.jacobian(q)
-    L_ref = arm.frames(q)[:, 1:] @ np.linalg.inv(link_frame_offsets(arm)[1])
-    jids = [m3.getJointId(name) for name in JOINT_NAMES]
+    L_ref = arm.body_frames(q)[:, 1:] @ np.linalg.inv(link_offsets(arm))
     tau_ref, B_ref = arm.rnea(q, qd, qdd), arm.mass_matrix(q)
     h_ref, g_ref, C_ref = arm.velocity_term(q, qd), arm.gravity(q), arm.coriolis(q, qd)
-    tau5_ref = arm.full.rnea(arm.joint_map(q), qd5, qdd5)
-    B5_ref = arm.full.mass_matrix(arm.joint_map(q))
+    qt = arm.joint_map(q)
+    taut_ref = arm.full.rnea(qt, qd @ A.T, qdd @ A.T)[:, moving]
+    Bt_ref = arm.full.mass_matrix(qt)[:, moving][:, :, moving]
+    Y_ref = arm.regressor(q, qd, qdd)[..., :10 * arm.n]
     # forward dynamics: the model's accelerations for a torque the model did not produce
-    tau_in = tau_ref + np.linspace(-1.0, 1.0, 3)
+    tau_in = tau_ref + np.linspace(-1.0, 1.0, N_ACTUATED)
     fd_ref = arm.forward_dynamics(q, qd, tau_in)
+    Ia = np.diag(act.armature)
+    fric = _friction(act, qd, np.zeros_like(qd))
+    M_par = r.parameter_map()
+    pin_par = r.pin_parameters()
+    # the mimic reading with the arm's rotor inertia in model.armature (Pinocchio's rnea adds armature·a; the
+    # URDF cannot carry it), plus the friction Pinocchio read from the URDF: the motors' forces but the offset
+    ma = pin.Model(m3)
+    ma.armature[r.idx_mimic] = act.armature
+    da = ma.createData()
+    act_ref = arm.actuator_forces(q, qd, qdd) - act.offset
 
     n = len(states)
     out: dict[str, np.ndarray] = {k: np.empty(n) for k in (
-        "tip", "rcm", "links", "jac", "rnea", "crba", "nle", "grav", "fd", "tip5", "rnea5", "crba5",
-        "rnea5A", "crba5A", "cor5A")}
+        "tip", "rcm", "links", "jac", "rnea", "crba", "nle", "grav", "fd", "tipt", "rneat", "crbat",
+        "rneatA", "crbatA", "cortA", "regpin", "reg", "act")}
     for s in _progress(range(n), progress, "pinocchio"):
-        out["tip"][s] = np.abs(_pin.frame_pose(m3, d3, q[s], tip3) - T_ref[s]).max()
+        u, v, a = r.mimic_q(q[s]), r.mimic_v(qd[s]), r.mimic_v(qdd[s])
+        out["tip"][s] = np.abs(r.pose_frame0(_pin.frame_pose(m3, d3, u, tip3)) - T_ref[s]).max()
         out["rcm"][s] = np.abs(d3.oMf[rcm3].translation).max()
-        out["links"][s] = max(np.abs(d3.oMi[j].homogeneous - L_ref[s, k]).max() for k, j in enumerate(jids))
-        out["jac"][s] = np.abs(_pin.frame_jacobian(m3, d3, q[s], tip3) - J_ref[s]).max()
-        tau3 = pin.rnea(m3, d3, q[s], qd[s], qdd[s])
+        out["links"][s] = max(np.abs(r.pose_frame0(d3.oMf[f].homogeneous) - L_ref[s, k]).max()
+                              for k, f in enumerate(links3))
+        out["jac"][s] = np.abs(r.jacobian_qbar(_pin.frame_jacobian(m3, d3, u, tip3)) - J_ref[s]).max()
+        tau3 = r.qbar_efforts(pin.rnea(m3, d3, u, v, a))
         out["rnea"][s] = np.abs(tau3 - tau_ref[s]).max()
-        M3 = _pin.crba(m3, d3, q[s])
+        M3 = r.qbar_matrix(_pin.crba(m3, d3, u))
         out["crba"][s] = np.abs(M3 - B_ref[s]).max()
-        nle = pin.nonLinearEffects(m3, d3, q[s], qd[s])
-        g3 = pin.computeGeneralizedGravity(m3, d3, q[s])
+        nle = r.qbar_efforts(pin.nonLinearEffects(m3, d3, u, v))
+        g3 = r.qbar_efforts(pin.computeGeneralizedGravity(m3, d3, u))
         out["nle"][s] = np.abs(nle - g3 - h_ref[s]).max()
         out["grav"][s] = np.abs(g3 - g_ref[s]).max()
-        out["fd"][s] = np.abs(np.linalg.solve(M3, tau_in[s] - nle) - fd_ref[s]).max()
+        out["fd"][s] = np.abs(np.linalg.solve(M3 + Ia, tau_in[s] - nle - fric[s]) - fd_ref[s]).max()
+        friction_u = ma.friction * np.sign(v) + ma.damping * v
+        out["act"][s] = np.abs(r.qbar_efforts(pin.rnea(ma, da, u, v, a) + friction_u) - act_ref[s]).max()
 
-        out["tip5"][s] = np.abs(_pin.frame_pose(m5, d5, q5[s], tip5) - T_ref[s]).max()
-        tau5 = pin.rnea(m5, d5, q5[s], qd5[s], qdd5[s])
-        out["rnea5"][s] = np.abs(tau5 - tau5_ref[s]).max()
-        out["rnea5A"][s] = np.abs(A.T @ tau5 - tau3).max()
-        M5 = _pin.crba(m5, d5, q5[s])
-        out["crba5"][s] = np.abs(M5 - B5_ref[s]).max()
-        out["crba5A"][s] = np.abs(A.T @ M5 @ A - M3).max()
-        C5 = np.array(pin.computeCoriolisMatrix(m5, d5, q5[s], qd5[s]))
-        out["cor5A"][s] = np.abs(A.T @ C5 @ A - C_ref[s]).max()
+        ut, vt, at = r.tree_q(q[s]), r.tree_v(qd[s]), r.tree_v(qdd[s])
+        out["tipt"][s] = np.abs(r.pose_frame0(_pin.frame_pose(mt, dt, ut, tipt)) - T_ref[s]).max()
+        taut_pin = pin.rnea(mt, dt, ut, vt, at)
+        taut = r.body_efforts(taut_pin)
+        out["rneat"][s] = np.abs(taut - taut_ref[s]).max()
+        out["rneatA"][s] = np.abs(r.project(taut) - tau3).max()
+        Mt = r.body_matrix(_pin.crba(mt, dt, ut))
+        out["crbat"][s] = np.abs(Mt - Bt_ref[s]).max()
+        out["crbatA"][s] = np.abs(r.project_matrix(Mt) - M3).max()
+        Ct = r.body_matrix(pin.computeCoriolisMatrix(mt, dt, ut, vt))
+        out["cortA"][s] = np.abs(r.project_matrix(Ct) - C_ref[s]).max()
+        Y = np.array(regressor(mt, dt, ut, vt, at))
+        out["regpin"][s] = np.abs(Y @ pin_par - taut_pin).max()
+        out["reg"][s] = np.abs(r.regressor_qbar(Y) - Y_ref[s]).max()
 
-    lim = arm.limits
-    lim_err = max(np.abs(m3.lowerPositionLimit - lim.lower).max(), np.abs(m3.upperPositionLimit - lim.upper).max(),
-                  np.abs(m3.effortLimit - lim.effort).max())
+    lay = r.layout
+    lo_u, hi_u = np.sort(np.stack([lay.to_urdf(arm.limits.lower), lay.to_urdf(arm.limits.upper)]), axis=0)
+    im = r.idx_mimic
+    lim_err = max(np.abs(m3.lowerPositionLimit[im] - lo_u).max(), np.abs(m3.upperPositionLimit[im] - hi_u).max())
+    eff_err = np.abs(m3.effortLimit[im] - arm.limits.effort).max()
+    dyn_err = max(np.abs(m3.damping[im] - act.viscous).max(), np.abs(m3.friction[im] - act.coulomb).max())
+    par_err = np.abs(pin_par - M_par @ arm.full.parameters.ravel()).max()
     K, D = TOL_KINEMATICS, TOL_DYNAMICS
     return [
         _row("pin mimic: tool_tip pose = PSM.fk", out["tip"], K),
@@ -268,59 +361,96 @@ def pinocchio_rows(arm: PSM, urdf_xml: str, states: States, progress: bool = Fal
         _row("pin mimic: crba (WORLD) = PSM.mass_matrix", out["crba"], D),
         _row("pin mimic: nle - g = PSM.velocity_term", out["nle"], D),
         _row("pin mimic: gravity = PSM.gravity", out["grav"], D),
-        _row("pin mimic: solve(M, tau - nle) = PSM.forward_dynamics", out["fd"], TOL_FORWARD_DYNAMICS),
-        _row("pin mimic: position/effort limits = PSM.limits", [lim_err], TOL_LIMITS),
-        _row("pin 5-joint: tool_tip pose at A qbar = PSM.fk", out["tip5"], K),
-        _row("pin 5-joint: rnea = 5-joint Newton-Euler", out["rnea5"], D),
-        _row("pin 5-joint: crba = 5-joint B(q)", out["crba5"], D),
-        _row("pin 5-joint: A^T rnea = pin mimic rnea", out["rnea5A"], D),
-        _row("pin 5-joint: A^T M A = pin mimic crba", out["crba5A"], D),
-        _row("pin 5-joint: A^T C A = PSM.coriolis", out["cor5A"], D),
+        _row("pin mimic: solve(M + Ia, tau - nle - f) = PSM.forward_dynamics", out["fd"], TOL_FORWARD_DYNAMICS),
+        _row("pin mimic: position limits = PSM.limits (dVRK values)", [lim_err], TOL_LIMITS),
+        _row("pin mimic: effort limits = PSM.limits", [eff_err], TOL_WRITTEN),
+        _row("pin mimic: damping, friction = PSM.actuation viscous, coulomb", [dyn_err], TOL_WRITTEN),
+        _row("pin mimic: rnea + armature + URDF friction = PSM.actuator_forces - offset", out["act"], D),
+        _row("pin tree: tool_tip pose at A_u u = PSM.fk", out["tipt"], K),
+        _row("pin tree: rnea = tree Newton-Euler", out["rneat"], D),
+        _row("pin tree: crba = tree B(q)", out["crbat"], D),
+        _row("pin tree: A^T rnea = pin mimic rnea", out["rneatA"], D),
+        _row("pin tree: A^T M A = pin mimic crba", out["crbatA"], D),
+        _row("pin tree: A^T C A = PSM.coriolis", out["cortA"], D),
+        _row("pin tree: dynamic parameters = PSM parameters in link frames", [par_err], D),
+        _row("pin tree: regressor @ dynamic parameters = pin rnea", out["regpin"], D),
+        _row("pin tree: A^T Y M = PSM.regressor (bodies)", out["reg"], D),
     ]
 
 
-def yourdfpy_rows(arm: PSM, urdf_xml: str, states: States, progress: bool = False) -> list[CheckRow]:
-    """yourdfpy forward kinematics (mimic joints driven from q̄ through ``update_cfg``) against the model.
+def _with_actuation(arm: PSM, actuation: Actuation) -> PSM:
+    bodies = arm.bodies if arm.body_set == "custom" else arm.body_set
+    return PSM(arm.geometry, arm.links, arm.g0, arm.limits, bodies=bodies, actuation=actuation,
+               backend="newton-euler")
 
-    Only the actuated values are passed; yourdfpy sets each mimic joint to
-    ``multiplier · value + offset``. (Its ``center_cfg`` raises on this URDF — a
-    yourdfpy bug with mimic joints, stated in the tests; it is not used here.)
+
+def friction_rows(arm: PSM, states: States) -> list[CheckRow]:
+    """``actuator_forces − rnea`` and ``regressor @ parameters`` against ``actuator_forces``, on ``arm``
+    and on ``arm`` with :data:`PROBE_ACTUATION`."""
+    q, qd, qdd = states.qbar, states.qbar_d, states.qbar_dd
+    terms, linear = [], []
+    for a in (arm, _with_actuation(arm, PROBE_ACTUATION)):
+        forces = a.actuator_forces(q, qd, qdd)
+        terms.append(_err(forces - a.rnea(q, qd, qdd), _friction(a.actuation, qd, qdd)))
+        linear.append(_err(a.regressor(q, qd, qdd) @ a.parameters, forces))
+    return [_row("friction: actuator_forces - rnea = armature, Coulomb, viscous, offset", np.concatenate(terms),
+                 TOL_DYNAMICS),
+            _row("friction: regressor @ parameters = actuator_forces", np.concatenate(linear), TOL_DYNAMICS)]
+
+
+def yourdfpy_rows(arm: PSM, urdf_xml: str, states: States, progress: bool = False) -> list[CheckRow]:
+    """yourdfpy forward kinematics (mimic joints driven through ``update_cfg``) against the model.
+
+    Only the driving joints' values (the dVRK's joint values) are passed, by name; yourdfpy
+    sets each mimic joint to ``multiplier · value + offset``. (Its ``center_cfg`` raises on
+    this URDF — a yourdfpy bug with mimic joints, stated in the tests; it is not used here.)
     """
     import logging
 
     import yourdfpy
 
+    layout = _layout_of(arm, urdf_xml)
     logging.getLogger("yourdfpy").setLevel(logging.ERROR)
     try:
         robot = yourdfpy.URDF.load(io.BytesIO(urdf_xml.encode("utf-8")), build_scene_graph=True,
                                    load_meshes=False, build_collision_scene_graph=False)
     except Exception as exc:  # yourdfpy raises assorted types on bad input
         raise UrdfError(f"yourdfpy cannot read the URDF: {exc}") from None
-    if tuple(robot.actuated_joint_names) != ACTUATED_JOINTS:
-        raise UrdfError(f"yourdfpy's actuated joints are {robot.actuated_joint_names}; expected {ACTUATED_JOINTS}")
-    T_ref = arm.fk(states.qbar)
+    if sorted(robot.actuated_joint_names) != sorted(layout.actuated):
+        raise UrdfError(f"yourdfpy's actuated joints are {robot.actuated_joint_names}; expected {list(layout.actuated)}")
+    X4 = np.eye(4)
+    X4[:3, :3] = _X()
+    T_ref = X4 @ arm.fk(states.qbar)
+    u = layout.to_urdf(states.qbar)
     tip, rcm = np.empty(len(states)), np.empty(len(states))
     for s in _progress(range(len(states)), progress, "yourdfpy"):
-        robot.update_cfg(states.qbar[s])
+        robot.update_cfg(dict(zip(layout.actuated, u[s].tolist())))
         tip[s] = np.abs(robot.get_transform(TOOL_TIP, BASE_LINK) - T_ref[s]).max()
         rcm[s] = np.abs(robot.get_transform(RCM_FRAME, BASE_LINK)[:3, 3]).max()
     return [_row("yourdfpy: tool_tip pose = PSM.fk", tip, TOL_KINEMATICS),
             _row("yourdfpy: rcm frame at base origin", rcm, TOL_KINEMATICS)]
 
 
-def run_checks(arm: PSM | None = None, urdf_xml: str | None = None, samples: int = DEFAULT_SAMPLES,
-               seed: int = 0, progress: bool = False) -> list[CheckRow]:
-    """Every row: SPEC identities, Pinocchio (two readings) and yourdfpy, on one set of states.
+def _X() -> np.ndarray:
+    from . import dvrk
 
-    ``urdf_xml`` defaults to :func:`~dvrk_model.urdf.urdf_string` of ``arm``; a given
-    URDF is first checked by :func:`inspect_urdf` (raises :class:`UrdfError`).
+    return np.asarray(dvrk.X, dtype=float)
+
+
+def run_checks(arm: PSM | None = None, urdf_xml: str | None = None, samples: int = DEFAULT_SAMPLES,
+               seed: int = 0, progress: bool = False, names: str = "dvrk") -> list[CheckRow]:
+    """Every row: SPEC identities, Pinocchio (two readings), friction, yourdfpy and the generated code.
+
+    ``urdf_xml`` defaults to :func:`~dvrk_model.urdf.urdf_string` of ``arm`` with joint names
+    ``names``; a given URDF is first checked by :func:`inspect_urdf` (raises :class:`UrdfError`).
+    The generated-code rows are absent when :func:`generated_unavailable` gives a reason.
     """
-    arm = PSM() if arm is None else arm
+    arm = PSM(backend="newton-euler") if arm is None else arm
     ne = hand_written(arm)
-    urdf_xml = urdf_string(ne) if urdf_xml is None else urdf_xml
-    inspect_urdf(urdf_xml)
+    urdf_xml = urdf_string(ne, names=names) if urdf_xml is None else urdf_xml
+    inspect_urdf(urdf_xml, ne)
     states = sample_states(ne, samples, seed)
-    return (spec_rows(ne, states) + pinocchio_rows(ne, urdf_xml, states, progress)
+    return (spec_rows(ne, states) + pinocchio_rows(ne, urdf_xml, states, progress) + friction_rows(ne, states)
             + yourdfpy_rows(ne, urdf_xml, states, progress) + generated_rows(ne, states))
 
 
@@ -329,22 +459,35 @@ def hand_written(arm: PSM) -> PSM:
     return arm if arm.backend == "newton-euler" else arm.with_backend("newton-euler")
 
 
-def generated_rows(arm: PSM, states: States) -> list[CheckRow]:
-    """The generated closed forms against the hand-written recursion (none if not installed)."""
-    from .fast import generated_available
+def generated_unavailable(arm: PSM) -> str:
+    """Why the generated backend cannot evaluate ``arm`` ("" if it can): the generated-code rows are then skipped."""
+    try:
+        arm.with_backend("generated")
+    except (ValueError, RuntimeError, ImportError) as exc:
+        return str(exc)
+    return ""
 
-    if not generated_available():
-        return []
-    from .codegen import GeneratedDynamics
 
-    gen, ne = GeneratedDynamics(arm), hand_written(arm)
+def generated_rows(arm: PSM, states: States, generated: Any = None) -> list[CheckRow]:
+    """The generated closed forms against the hand-written recursion; [] if they are unavailable.
+
+    ``generated``: the arm evaluated by the generated code (default ``arm.with_backend("generated")``;
+    the tests pass a wrong one).
+    """
+    if generated is None:
+        if generated_unavailable(arm):
+            return []
+        generated = arm.with_backend("generated")
+    ne = hand_written(arm)
     q, qd, qdd = states.qbar, states.qbar_d, states.qbar_dd
-    pairs = [("rnea", gen.rnea(q, qd, qdd), ne.rnea(q, qd, qdd)),
-             ("mass_matrix", gen.mass_matrix(q), ne.mass_matrix(q)),
-             ("coriolis", gen.coriolis(q, qd), ne.coriolis(q, qd)),
-             ("gravity", gen.gravity(q), ne.gravity(q))]
-    return [CheckRow(f"generated code: {name} = Newton-Euler", float(np.max(np.abs(a - b))), TOL_DYNAMICS)
-            for name, a, b in pairs]
+    tau = ne.actuator_forces(q, qd, qdd) + np.linspace(-1.0, 1.0, N_ACTUATED)
+    calls = [("rnea", (q, qd, qdd), TOL_DYNAMICS), ("mass_matrix", (q,), TOL_DYNAMICS),
+             ("coriolis", (q, qd), TOL_DYNAMICS), ("gravity", (q,), TOL_DYNAMICS),
+             ("regressor", (q, qd, qdd), TOL_DYNAMICS), ("actuator_forces", (q, qd, qdd), TOL_DYNAMICS),
+             ("forward_dynamics", (q, qd, tau), TOL_FORWARD_DYNAMICS)]
+    return [_row(f"generated code: {name} = Newton-Euler",
+                 _err(getattr(generated, name)(*args), getattr(ne, name)(*args)), tol)
+            for name, args, tol in calls]
 
 
 # ---- command line -------------------------------------------------------------------------------
@@ -378,6 +521,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--samples", type=nonneg_int, default=DEFAULT_SAMPLES,
                         help=f"random states within the limits, besides home (default {DEFAULT_SAMPLES})")
     parser.add_argument("--seed", type=nonneg_int, default=0, help="seed of np.random.default_rng (default 0)")
+    parser.add_argument("--bodies", choices=BODY_SETS, default=None,
+                        help="the arm's bodies: dvrk (default, the real mechanism's tree) or notes (the notes' chain)")
+    parser.add_argument("--names", choices=NAME_SETS, default="dvrk",
+                        help="joint names of the generated URDF: dvrk (yaw, pitch, insertion; default) or outer")
     parser.add_argument("--urdf", metavar="PATH", help="check this URDF file (default: generate it from the model)")
     parser.add_argument("--params", metavar="FILE", help="parameter file (TOML/JSON) of the model; default SPEC §11")
     parser.add_argument("--json", action="store_true", help="print the rows as JSON instead of a table")
@@ -388,30 +535,41 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:   # --help (0) or a bad argument (2): return the code, as main() promises
         return int(exc.code or 0)
     progress = not args.quiet and sys.stderr.isatty()
+    skipped: dict[str, str] = {}
     try:
         if args.robot is not None:
-            if args.urdf or args.params:
-                raise ValueError("--robot cannot be combined with --urdf or --params")
+            if args.urdf or args.params or args.bodies:
+                raise ValueError("--robot cannot be combined with --urdf, --params or --bodies")
             rows = _robot_rows(args.robot, args.samples, args.seed)
             title = f"dvrk_model.check --robot {args.robot}: {args.samples} random states, seed {args.seed}"
             meta: dict[str, Any] = {"robot": args.robot}
         else:
-            from .params import load_params
+            if args.params:
+                from .params import load_params
 
-            arm = load_params(args.params) if args.params else PSM()
+                arm = load_params(args.params)
+                if args.bodies and arm.body_set != args.bodies:
+                    raise ValueError(f"--bodies {args.bodies}: {args.params} describes the {arm.body_set!r} bodies")
+            else:
+                arm = PSM(bodies=args.bodies or "dvrk", backend="newton-euler")
             urdf_xml = _read_urdf(args.urdf) if args.urdf else None
-            rows = run_checks(arm, urdf_xml, args.samples, args.seed, progress)
+            rows = run_checks(arm, urdf_xml, args.samples, args.seed, progress, names=args.names)
+            reason = generated_unavailable(arm)
+            if reason:
+                skipped["generated code"] = reason
             source = args.urdf or "URDF generated from the model"
-            title = (f"dvrk_model.check: {source} vs model ({args.params or 'default parameters'}); "
-                     f"home + {args.samples} random states, seed {args.seed}")
-            meta = {"urdf": args.urdf, "params": args.params}
-    except (ValueError, OSError) as exc:
+            title = (f"dvrk_model.check: {source} vs model ({args.params or 'default parameters'}, "
+                     f"{arm.body_set} bodies, n = {arm.n}); home + {args.samples} random states, seed {args.seed}")
+            meta = {"urdf": args.urdf, "params": args.params, "bodies": arm.body_set}
+    except (ValueError, OSError, RuntimeError) as exc:     # RuntimeError: e.g. a stale generated module
         print(f"{parser.prog}: error: {exc}", file=sys.stderr)
         return 2
     if args.json:
-        print(rows_to_json(rows, samples=args.samples, seed=args.seed, **meta))
+        print(rows_to_json(rows, samples=args.samples, seed=args.seed, skipped=skipped, **meta))
     else:
         print(format_table(rows, title))
+        for what, reason in skipped.items():
+            print(f"skipped: {what} rows ({reason})")
     return 0 if all_passed(rows) else 1
 
 

@@ -1,39 +1,72 @@
-"""Simulation of the reduced PSM, ``q̄̈ = B̄⁻¹(τ̄ − C̄ q̄̇ − ḡ)``, under a controller ``τ̄ = u(t, q̄, q̄̇)``.
+"""Simulation of the PSM, ``(B̄ + I_a) q̄̈ = τ̄ − f(q̄̇) − C̄ q̄̇ − ḡ``, under a controller ``τ̄ = u(t, q̄, q̄̇)``.
 
-Source: SPEC.md §8–§9 (the notes' "simulation block"); controllers from Siciliano
-et al., *Robotics: Modelling, Planning and Control*, §8.5 (centralized control:
-PD control with gravity compensation; inverse dynamics, i.e. computed-torque, control).
+Source: SPEC.md §8–§9 (the notes' "simulation block"), §12–§13 (the tree of bodies, joint
+friction and rotor inertia); controllers from Siciliano et al., *Robotics: Modelling,
+Planning and Control*, §8.5 (centralized control: PD control with gravity compensation;
+inverse dynamics, i.e. computed-torque, control); the treatment of Coulomb's discontinuity
+is Filippov's (A. F. Filippov, *Differential Equations with Discontinuous Righthand Sides*,
+1988, §2.4, sliding on a discontinuity surface).
 
 State and units
 ---------------
-``q̄ = (yaw [rad], pitch [rad], insertion [m])`` in home coordinates, ``q̄̇`` in
-rad/s, rad/s, m/s; joint forces ``τ̄`` in N·m, N·m, N. Gravity is the plant's
-``g0`` (m/s², frame 0, default ``(−9.81, 0, 0)``). Friction and motor
-(rotor) inertia are not modelled: the plant is the five serial rigid links of
-SPEC §8 reduced by virtual work.
+``q̄`` (the actuated joints :data:`~dvrk_model.model.ACTUATED`, units
+:data:`~dvrk_model.model.UNITS`: yaw rad, pitch rad, insertion m) in home coordinates,
+``q̄̇`` in rad/s and m/s; joint forces ``τ̄`` in N·m and N (:data:`~dvrk_model.model.EFFORT_UNITS`).
+Gravity is the plant's ``g0`` (m/s², frame 0, default :data:`dvrk_model.psm.DEFAULT_G0`).
 
-The integrated state is ``y = (q̄, q̄̇, W)`` with ``Ẇ = τ̄ᵀ q̄̇``, the work done
-by the controller, so that the power balance ``E(t) − E(0) = W(t)``
-(``E = T + U``, kinetic plus potential energy) is a check on every run, not
-only on unforced ones. Energies come from :meth:`PSM.kinetic_energy` and
-:meth:`PSM.potential_energy` (``U = −Σ m_i g0ᵀ p_Ci``) of the plant, whatever
-dynamics backend integrated the motion.
+The plant is :meth:`PSM.forward_dynamics` of the arm that is passed, every body of its tree
+reduced by virtual work (SPEC §12), with each actuated joint's rotor inertia ``I_a`` and
+friction ``f(q̄̇) = f_c sign(q̄̇) + f_v q̄̇ + f_o`` (:class:`dvrk_model.psm.Actuation`, zero
+unless given): it inverts :meth:`PSM.actuator_forces`.
 
-Backends (``backend=``): ``"newton-euler"`` (the hand-written recursion,
-``PSM(backend="newton-euler")``), ``"generated"`` (the closed forms generated
-from it, ``PSM(backend="generated")``), ``"pinocchio"`` (the URDF of
-:mod:`dvrk_model.urdf` read with mimic joints, :class:`PinocchioDynamics`).
+Power balance
+-------------
+The integrated state is ``y = (q̄, q̄̇, W, D)`` with ``Ẇ = τ̄ᵀ q̄̇`` (the work of the
+controller) and ``Ḋ = PSM.dissipated_power(q̄̇) = Σ_j (f_c,j |q̄̇_j| + f_v,j q̄̇_j²) ≥ 0`` (the
+energy friction takes out), so that on every run
 
-Joint-limit violations are found with the solver's event location (exact
-crossing times) and reported with their largest excess; they do not stop or
-alter the motion. An excursion that starts and ends inside a single solver
-step is caught only if a sample falls in it (then it is marked ``located="samples"``);
-bound the step with ``max_step`` if that matters. Effort limits are checked on
-the samples.
+    E(t) − E(0) − W(t) + D(t) + f_oᵀ (q̄(t) − q̄(0)) = 0,     E = T + U
+
+is a check of the integration, not only on unforced or lossless ones. ``T`` is
+:meth:`PSM.kinetic_energy` (rotor inertia included), ``U`` :meth:`PSM.potential_energy`
+(``U = −Σ m_k g0ᵀ p_Ck`` over all bodies); the last term is the work against the constant
+offsets ``f_o``, which are a conservative load (zero unless given). Energies always come from
+the plant ``psm``, whatever dynamics backend integrated the motion.
+
+Coulomb friction
+----------------
+``sign(q̄̇_j)`` makes the right-hand side discontinuous on ``q̄̇_j = 0``. The integrator does
+not step across it: for every joint with ``f_c > 0`` a terminal event stops the solver where
+``q̄̇_j`` reaches zero, and the motion restarts there, so each smooth piece is integrated at the
+method's full order and the power balance holds to the solver's tolerance. At such a point the
+two one-sided vector fields ``q̄̈(q̄̇_j → 0±)`` decide (Filippov): if both point towards
+``q̄̇_j = 0`` the joint *sticks* — it is held at ``q̄̇_j = 0`` and its friction force is the
+convex combination ``σ_j f_c,j``, ``|σ_j| ≤ 1``, that keeps ``q̄̈_j = 0`` (computed from the
+closed-loop field itself, so a controller that compensates friction is accounted for) —
+otherwise it passes through zero. A stuck joint breaks away (another terminal event) when
+``|σ_j|`` reaches 1. Each of these is a *transition* (:attr:`SimulationResult.transitions`); a
+run stops unsuccessfully after :data:`MAX_TRANSITIONS`. This is the Filippov solution of the
+model's equations with ``sign(0) = 0`` replaced by the set ``[−1, 1]``; a stuck joint does no
+work, so the balance above still holds. Coulomb terms only in the *controller's* model (not
+in the plant) are not located this way: the adaptive step then shrinks around each
+discontinuity.
+
+Backends (``backend=``, :data:`BACKENDS`): the names of :data:`dvrk_model.backends.BACKENDS`
+(``"auto"``, ``"generated"``, ``"newton-euler"``: ``PSM(backend=...)`` copies of the plant),
+``"pinocchio"`` (the URDF of :mod:`dvrk_model.urdf` read with mimic joints,
+:class:`PinocchioDynamics`) and ``"mujoco"`` (the MJCF of :mod:`dvrk_model.mjcf` in MuJoCo,
+when that module provides ``simulate_mujoco``; else a ``ValueError`` says it is needed).
+
+Joint-limit violations are found with the solver's event location (exact crossing times)
+and reported with their largest excess; they do not stop or alter the motion. An excursion
+that starts and ends inside a single solver step is caught only if a sample falls in it
+(then it is marked ``located="samples"``); bound the step with ``max_step`` if that matters.
+Effort limits are checked on the samples.
 
 Command line::
 
     python -m dvrk_model.simulate --controller ctc --duration 4 --plot sim.png
+    python -m dvrk_model.simulate --params arm.toml --controller none    # with the file's friction
 """
 
 from __future__ import annotations
@@ -49,117 +82,205 @@ from typing import Any, Callable, Protocol, Sequence
 import numpy as np
 
 from ._validate import as_finite_scalar, as_float_array
-from .psm import PSM, JointLimits
+from .backends import BACKENDS as PSM_BACKENDS
+from .model import ACTUATED, BODY_SETS, EFFORT_UNITS, N_ACTUATED, UNITS
+from .psm import DEFAULT_G0, PSM, JointLimits
 
 __all__ = [
-    "BACKENDS", "CONTROLLERS", "METHODS", "Dynamics", "BackendUnavailable", "dynamics_backend",
-    "PinocchioDynamics", "Controller", "ZeroTorque", "GravityCompensation", "PDGravity",
+    "BACKENDS", "CONTROLLERS", "METHODS", "MAX_TRANSITIONS", "Dynamics", "BackendUnavailable",
+    "dynamics_backend", "PinocchioDynamics", "Controller", "ZeroTorque", "GravityCompensation", "PDGravity",
     "ComputedTorque", "Quintic", "Sinusoid", "LimitViolation", "SimulationResult", "simulate",
-    "plot_result", "main",
+    "result_from_samples", "plot_result", "main",
 ]
 
-BACKENDS = ("newton-euler", "generated", "pinocchio")
+#: Dynamics backends: the PSM's own evaluators, then the validation simulators.
+BACKENDS = tuple(PSM_BACKENDS) + ("pinocchio", "mujoco")
 CONTROLLERS = ("none", "gravity", "pd", "ctc")
 METHODS = ("DOP853", "RK45", "RK23", "Radau", "BDF", "LSODA")
-UNITS = ("rad", "rad", "m")
+#: Most stick, slip and velocity-reversal events of one run (then it stops, unsuccessful).
+MAX_TRANSITIONS = 10_000
+#: Relative slack in the sticking condition |σ_j| ≤ 1 (rounding in the equivalent friction).
+STICK_TOL = 1e-9
+#: rad/s or m/s: the velocity that stands for 0⁺ / 0⁻ in the one-sided fields (its square
+#: and its products with any physical number vanish in float64; its sign does not).
+_ONE_SIDED = 1e-100
+
+N = N_ACTUATED
+_Q, _V = slice(0, N), slice(N, 2 * N)       # positions and velocities in the state y
+_W, _D = 2 * N, 2 * N + 1                   # controller work and dissipated energy
+
+
+def _zeros() -> np.ndarray:
+    return np.zeros(N_ACTUATED)
 
 
 # ---------------------------------------------------------------------------------------------
 # Dynamics backends
 # ---------------------------------------------------------------------------------------------
 class Dynamics(Protocol):
-    """What the simulator and the controllers need from a model of the reduced arm (shapes (3,))."""
+    """What the simulator and the controllers need from a model of the arm (arrays (N_ACTUATED,)).
+
+    ``rnea``, ``gravity``, ``mass_matrix`` are the rigid-body terms; ``actuator_forces`` adds
+    rotor inertia and friction; ``forward_dynamics`` inverts ``actuator_forces``.
+    """
 
     def rnea(self, qbar: Any, qbar_d: Any, qbar_dd: Any) -> np.ndarray: ...
     def gravity(self, qbar: Any) -> np.ndarray: ...
     def mass_matrix(self, qbar: Any) -> np.ndarray: ...
+    def actuator_forces(self, qbar: Any, qbar_d: Any, qbar_dd: Any) -> np.ndarray: ...
     def forward_dynamics(self, qbar: Any, qbar_d: Any, tau: Any) -> np.ndarray: ...
 
 
 class BackendUnavailable(RuntimeError):
-    """A dynamics backend whose module or dependency is not available."""
+    """A dynamics backend whose module or dependency is not available, or that cannot evaluate this arm."""
+
+
+def _urdf_joint_map(names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+    """``(sign, shift)`` (N,) of the URDF's actuated joint values ``u = sign · (q̄ − shift)``.
+
+    A URDF whose actuated joints carry the dVRK's names has the dVRK's joint values
+    (:mod:`dvrk_model.dvrk`: ``q̄ = S u + s``, S diagonal ±1); an older one (``outer_*``
+    names) has q̄ itself.
+    """
+    from . import dvrk
+
+    if tuple(names) == tuple(dvrk.JOINT_NAMES):
+        S, s = dvrk.affine_map()
+        return np.diag(S).astype(float), np.asarray(s, dtype=float)
+    return np.ones(N_ACTUATED), np.zeros(N_ACTUATED)
 
 
 class PinocchioDynamics:
-    """The reduced arm's dynamics from Pinocchio: the URDF of :func:`dvrk_model.urdf.urdf_string` with mimic joints.
+    """The arm's rigid-body dynamics from Pinocchio, with the plant's rotor inertia and friction added.
 
-    The mimic reading has ``nq = nv = 3`` and configuration q̄ itself (SPEC §10;
-    :mod:`dvrk_model._pin`). Pinocchio 4.1.0 workarounds: ``aba`` does not support
-    mimic joints, so ``q̄̈ = B̄⁻¹(τ̄ − nle)`` with ``nle = nonLinearEffects``
-    (``= C̄ q̄̇ + ḡ``), and ``B̄`` comes from :func:`dvrk_model._pin.crba` (CRBA in the
-    WORLD convention, symmetrised; the default LOCAL one is wrong after the first
-    call on a ``Data``). Gravity: the PSM's ``g0`` in the base link (= frame 0).
-    Single states (3,) only, no batch axes.
+    Pinocchio reads the URDF of :func:`dvrk_model.urdf.urdf_string` with mimic joints
+    (every coupled body a ``<mimic>`` of its actuated joint; ``nq = nv = N_ACTUATED``,
+    SPEC §10; :mod:`dvrk_model._pin`). The URDF's joint values ``u`` are mapped to q̄ by
+    :func:`_urdf_joint_map` (the dVRK's: ``q̄ = S u + s``); velocities and accelerations by S,
+    efforts and the mass matrix by the transpose (``τ̄ = S τ_u``, ``B̄ = S M S``).
+    Pinocchio 4.1.0 workarounds: ``aba`` does not support mimic joints, so
+    ``q̄̈ = (B̄ + I_a)⁻¹(τ̄ − nle − f(q̄̇))`` with ``nle = nonLinearEffects`` (``= C̄ q̄̇ + ḡ``),
+    and ``B̄`` comes from :func:`dvrk_model._pin.crba` (CRBA in the WORLD convention,
+    symmetrised). The rigid body is Pinocchio's; ``I_a`` and ``f`` are the plant's
+    :class:`~dvrk_model.psm.Actuation` (Pinocchio's RNEA has no joint friction). Gravity: the
+    PSM's ``g0`` in the base link. Single states (N_ACTUATED,) only, no batch axes.
     """
+
+    name = "pinocchio"
 
     def __init__(self, psm: PSM) -> None:
         try:
             import pinocchio
 
-            from . import _pin
-            from .urdf import urdf_string
+            from . import _pin, urdf
         except ImportError as exc:  # pragma: no cover - depends on the installation
             raise BackendUnavailable(f"backend 'pinocchio' needs pinocchio and dvrk_model.urdf: {exc}") from None
+        try:
+            self.model, _ = _pin.build_models(urdf.urdf_string(psm), psm.g0)
+        except (ValueError, IndexError, KeyError, RuntimeError) as exc:
+            raise BackendUnavailable(f"backend 'pinocchio': the URDF of this arm cannot be written or read "
+                                     f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
+        names = tuple(getattr(urdf, "ACTUATED_JOINTS", ACTUATED))
+        if self.model.nq != N_ACTUATED or self.model.nv != N_ACTUATED or not all(
+                self.model.existJointName(n) for n in names):
+            raise BackendUnavailable(f"backend 'pinocchio': the mimic reading of the URDF has nq = {self.model.nq}, "
+                                     f"nv = {self.model.nv}, not the {N_ACTUATED} joints {names}")
         self._pin, self._crba = pinocchio, _pin.crba
-        self.model, _ = _pin.build_models(urdf_string(psm), psm.g0)
         self.data = self.model.createData()
+        ids = [self.model.getJointId(n) for n in names]
+        self._iq = np.array([self.model.idx_qs[i] for i in ids])
+        self._iv = np.array([self.model.idx_vs[i] for i in ids])
+        self._sign, self._shift = _urdf_joint_map(names)
+        self._act = psm.actuation
 
     @staticmethod
     def _vec(name: str, value: Any) -> np.ndarray:
-        return as_float_array(name, value, (3,))
+        return as_float_array(name, value, (N_ACTUATED,))
+
+    def _u(self, qbar: Any) -> np.ndarray:
+        u = np.empty(N_ACTUATED)
+        u[self._iq] = self._sign * (self._vec("qbar", qbar) - self._shift)
+        return u
+
+    def _rate(self, name: str, value: Any) -> np.ndarray:
+        v = np.empty(N_ACTUATED)
+        v[self._iv] = self._sign * self._vec(name, value)
+        return v
+
+    def _effort(self, tau_u: Any) -> np.ndarray:
+        return self._sign * np.asarray(tau_u, dtype=float)[self._iv]
 
     def rnea(self, qbar: Any, qbar_d: Any, qbar_dd: Any) -> np.ndarray:
-        """``τ̄ = B̄ q̄̈ + C̄ q̄̇ + ḡ`` (3,)."""
-        q, v, a = self._vec("qbar", qbar), self._vec("qbar_d", qbar_d), self._vec("qbar_dd", qbar_dd)
-        return np.array(self._pin.rnea(self.model, self.data, q, v, a))
+        """Rigid body ``τ̄ = B̄ q̄̈ + C̄ q̄̇ + ḡ`` (N_ACTUATED,)."""
+        return self._effort(self._pin.rnea(self.model, self.data, self._u(qbar), self._rate("qbar_d", qbar_d),
+                                           self._rate("qbar_dd", qbar_dd)))
 
     def gravity(self, qbar: Any) -> np.ndarray:
-        """``ḡ`` (3,)."""
-        return np.array(self._pin.computeGeneralizedGravity(self.model, self.data, self._vec("qbar", qbar)))
+        """``ḡ`` (N_ACTUATED,)."""
+        return self._effort(self._pin.computeGeneralizedGravity(self.model, self.data, self._u(qbar)))
 
     def mass_matrix(self, qbar: Any) -> np.ndarray:
-        """``B̄`` (3, 3)."""
-        return self._crba(self.model, self.data, self._vec("qbar", qbar))
+        """Rigid-body ``B̄`` (N_ACTUATED, N_ACTUATED), without rotor inertia."""
+        M = self._crba(self.model, self.data, self._u(qbar))[np.ix_(self._iv, self._iv)]
+        return self._sign[:, None] * M * self._sign[None, :]
+
+    def actuator_forces(self, qbar: Any, qbar_d: Any, qbar_dd: Any) -> np.ndarray:
+        """``τ̄ + I_a q̄̈ + f(q̄̇)`` (N_ACTUATED,): Pinocchio's rigid body plus the plant's actuation."""
+        qd, qdd = self._vec("qbar_d", qbar_d), self._vec("qbar_dd", qbar_dd)
+        return self.rnea(qbar, qd, qdd) + self._act.forces(qd, qdd)
 
     def forward_dynamics(self, qbar: Any, qbar_d: Any, tau: Any) -> np.ndarray:
-        """``q̄̈ = B̄⁻¹(τ̄ − nle(q̄, q̄̇))`` (3,)."""
-        q, v, tau = self._vec("qbar", qbar), self._vec("qbar_d", qbar_d), self._vec("tau", tau)
-        nle = np.array(self._pin.nonLinearEffects(self.model, self.data, q, v))
-        return np.linalg.solve(self._crba(self.model, self.data, q), tau - nle)
+        """``q̄̈ = (B̄ + I_a)⁻¹(τ̄ − nle(q̄, q̄̇) − f(q̄̇))`` (N_ACTUATED,)."""
+        qd, tau = self._vec("qbar_d", qbar_d), self._vec("tau", tau)
+        u = self._u(qbar)
+        nle = self._effort(self._pin.nonLinearEffects(self.model, self.data, u, self._rate("qbar_d", qd)))
+        B = self.mass_matrix(qbar) + np.diag(self._act.armature)
+        return np.linalg.solve(B, tau - nle - self._act.friction(qd))
+
+
+def _mujoco_simulator() -> Callable[..., "SimulationResult"]:
+    """``dvrk_model.mjcf.simulate_mujoco``, or ValueError saying it is needed."""
+    try:
+        from . import mjcf
+    except ImportError as exc:
+        raise ValueError(f"backend 'mujoco' needs dvrk_model.mjcf (and mujoco) providing simulate_mujoco; "
+                         f"cannot import it: {exc}") from None
+    run = getattr(mjcf, "simulate_mujoco", None)
+    if not callable(run):
+        raise ValueError("backend 'mujoco' needs dvrk_model.mjcf.simulate_mujoco, which this dvrk_model.mjcf "
+                         "does not provide")
+    return run
 
 
 def dynamics_backend(psm: PSM, backend: str = "newton-euler") -> Dynamics:
-    """The dynamics of ``psm`` evaluated by ``backend`` (one of :data:`BACKENDS`).
+    """The dynamics of ``psm`` evaluated by ``backend`` (one of :data:`BACKENDS` except ``"mujoco"``).
 
-    ``"newton-euler"`` and ``"generated"`` are ``PSM(..., backend=...)`` copies of
-    ``psm`` (same geometry, inertials, gravity, limits) — for ``"generated"``,
-    :class:`dvrk_model.codegen.GeneratedDynamics` if PSM cannot dispatch to the
-    generated code; ``"pinocchio"`` is a :class:`PinocchioDynamics`. Raises ``ValueError`` for an unknown name and
-    :class:`BackendUnavailable` when the backend's module is not there.
+    The names of :data:`dvrk_model.backends.BACKENDS` give ``psm.with_backend(name)`` (same
+    geometry, bodies, parameters, gravity, limits); ``"pinocchio"`` a :class:`PinocchioDynamics`.
+    ``"mujoco"`` integrates in MuJoCo and has no evaluator here (its controllers use the
+    package's model). Raises ``ValueError`` for an unknown name and :class:`BackendUnavailable`
+    when the backend cannot be had for this arm.
 
     >>> dynamics_backend(PSM(), "newton-euler").backend
     'newton-euler'
     >>> dynamics_backend(PSM(), "fortran")
     Traceback (most recent call last):
     ...
-    ValueError: backend must be one of newton-euler, generated, pinocchio; got 'fortran'
+    ValueError: backend must be one of auto, generated, newton-euler, pinocchio, mujoco; got 'fortran'
     """
     if not isinstance(psm, PSM):
         raise ValueError(f"psm must be a dvrk_model.PSM; got {type(psm).__name__}")
-    if backend == "newton-euler":
-        return psm.with_backend("newton-euler")
-    if backend == "generated":
+    if backend in PSM_BACKENDS:
         try:
-            return psm.with_backend("generated")
-        except (ValueError, ImportError):
-            pass
-        try:          # the generated module without PSM's dispatch to it
-            from .codegen import GeneratedDynamics
-            return GeneratedDynamics(psm)
-        except ImportError as exc:
-            raise BackendUnavailable(f"backend 'generated' is not available: {exc}") from None
+            return psm.with_backend(backend)
+        except (ValueError, ImportError) as exc:
+            raise BackendUnavailable(f"backend {backend!r} is not available for this arm: "
+                                     f"{str(exc).splitlines()[0]}") from None
     if backend == "pinocchio":
         return PinocchioDynamics(psm)
+    if backend == "mujoco":
+        raise ValueError("backend 'mujoco' integrates the MJCF in MuJoCo (simulate(..., backend='mujoco')); it has "
+                         "no dynamics evaluator: give the controllers the package's model")
     raise ValueError(f"backend must be one of {', '.join(BACKENDS)}; got {backend!r}")
 
 
@@ -175,11 +296,11 @@ def _times(t: Any) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class Quintic:
-    """Rest-to-rest quintic from ``start`` to ``end`` (3,) over ``[t0, t0 + duration]``, held outside.
+    """Rest-to-rest quintic from ``start`` to ``end`` (N_ACTUATED,) over ``[t0, t0 + duration]``, held outside.
 
     ``q(t) = start + (end − start) s(τ)``, ``τ = (t − t0)/duration``,
     ``s = 10τ³ − 15τ⁴ + 6τ⁵`` (zero velocity and acceleration at both ends).
-    Calling it at ``t`` (scalar, or (N,)) returns ``(q, q̇, q̈)``, each (3,) or (N, 3).
+    Calling it at ``t`` (scalar, or (M,)) returns ``(q, q̇, q̈)``, each (N_ACTUATED,) or (M, N_ACTUATED).
 
     >>> q, qd, qdd = Quintic([0, 0, 0], [1, 2, 0.1], duration=2.0)(1.0)
     >>> q.tolist(), qd.tolist()          # midpoint: half-way, peak speed 15/8 Δ/T
@@ -192,8 +313,8 @@ class Quintic:
     t0: float = 0.0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "start", as_float_array("Quintic.start", self.start, (3,)))
-        object.__setattr__(self, "end", as_float_array("Quintic.end", self.end, (3,)))
+        object.__setattr__(self, "start", as_float_array("Quintic.start", self.start, (N_ACTUATED,)))
+        object.__setattr__(self, "end", as_float_array("Quintic.end", self.end, (N_ACTUATED,)))
         object.__setattr__(self, "t0", as_finite_scalar("Quintic.t0", self.t0))
         T = as_finite_scalar("Quintic.duration", self.duration)
         if T <= 0:
@@ -212,7 +333,7 @@ class Quintic:
 
 @dataclass(frozen=True, eq=False)
 class Sinusoid:
-    """``q(t) = center + amplitude · sin(2π f t + phase)`` per joint (3,); call returns ``(q, q̇, q̈)``.
+    """``q(t) = center + amplitude · sin(2π f t + phase)`` per joint (N_ACTUATED,); call returns ``(q, q̇, q̈)``.
 
     >>> q, qd, qdd = Sinusoid([0, 0, 0.1], [0.2, 0, 0], frequency=0.5)(0.5)
     >>> np.round(q, 12).tolist(), (np.round(qdd, 12) + 0.0).tolist()   # q̈ = −(2πf)² (q − center) = −π² 0.2
@@ -244,11 +365,12 @@ Trajectory = Callable[[Any], tuple[np.ndarray, np.ndarray, np.ndarray]]
 # Controllers
 # ---------------------------------------------------------------------------------------------
 def _per_joint(name: str, value: Any) -> np.ndarray:
-    """A scalar or (3,) value as a (3,) array, one entry per joint."""
+    """A scalar or (N_ACTUATED,) value as an (N_ACTUATED,) array, one entry per actuated joint."""
     arr = as_float_array(name, value, np.shape(value))
-    if arr.shape not in ((), (3,)):
-        raise ValueError(f"{name} must be a scalar or have shape (3,); got shape {arr.shape}")
-    return np.array(np.broadcast_to(arr, (3,)), dtype=float)
+    if arr.shape not in ((), (N_ACTUATED,)):
+        raise ValueError(f"{name} must be a scalar or have shape ({N_ACTUATED},) (one per joint {', '.join(ACTUATED)}); "
+                         f"got shape {arr.shape}")
+    return np.array(np.broadcast_to(arr, (N_ACTUATED,)), dtype=float)
 
 
 def _gain(name: str, value: Any) -> np.ndarray:
@@ -258,8 +380,19 @@ def _gain(name: str, value: Any) -> np.ndarray:
     return k
 
 
+#: Default PD gains per joint unit (N·m/rad or N/m; N·m·s/rad or N·s/m).
+PD_GAINS = {"rad": (5.0, 0.8), "m": (100.0, 6.0)}
+DEFAULT_KP = tuple(PD_GAINS[u][0] for u in UNITS)
+DEFAULT_KD = tuple(PD_GAINS[u][1] for u in UNITS)
+
+
+def _static_load(model: Dynamics, qbar: np.ndarray) -> np.ndarray:
+    """What the motors supply to hold ``qbar`` at rest: ``actuator_forces(q̄, 0, 0) = ḡ(q̄) + f_o``."""
+    return model.actuator_forces(qbar, _zeros(), _zeros())
+
+
 class Controller:
-    """A control law ``τ̄ = u(t, q̄, q̄̇)`` (3,) in N·m, N·m, N; ``reference(t)`` (3,) or None.
+    """A control law ``τ̄ = u(t, q̄, q̄̇)`` (N_ACTUATED,) in N·m and N; ``reference(t)`` (N_ACTUATED,) or None.
 
     Subclasses implement ``__call__``; a controller with a reference (set point
     or trajectory) reports it so the simulation can record the tracking error.
@@ -275,16 +408,17 @@ class Controller:
 
 
 class ZeroTorque(Controller):
-    """``τ̄ = 0``: the arm moves under gravity alone (passive, no friction)."""
+    """``τ̄ = 0``: the arm moves under gravity and its joint friction alone."""
 
     name = "none"
 
     def __call__(self, t: float, qbar: np.ndarray, qbar_d: np.ndarray) -> np.ndarray:
-        return np.zeros(3)
+        return _zeros()
 
 
 class GravityCompensation(Controller):
-    """``τ̄ = ḡ(q̄)`` of ``model``: with a perfect model the arm keeps its velocity-free pose."""
+    """``τ̄ = ḡ(q̄) + f_o`` of ``model`` (its static load, :meth:`PSM.actuator_forces` at rest):
+    with a perfect model the arm keeps its velocity-free pose."""
 
     name = "gravity"
 
@@ -292,39 +426,40 @@ class GravityCompensation(Controller):
         self.model = model
 
     def __call__(self, t: float, qbar: np.ndarray, qbar_d: np.ndarray) -> np.ndarray:
-        return self.model.gravity(qbar)
+        return _static_load(self.model, qbar)
 
 
 class PDGravity(Controller):
     """PD plus gravity compensation to a set point (Siciliano §8.5).
 
-    ``τ̄ = K_p (q̄* − q̄) − K_d q̄̇ + ḡ(q̄)``, ``K_p, K_d`` diagonal (3,) (N·m/rad, N/m;
-    N·m·s/rad, N·s/m). With a perfect model ``V = T + ½ eᵀ K_p e`` decreases as
-    ``V̇ = −q̄̇ᵀ K_d q̄̇`` and q̄ → q̄*.
+    ``τ̄ = K_p (q̄* − q̄) − K_d q̄̇ + ḡ(q̄) + f_o``, ``K_p, K_d`` diagonal (N_ACTUATED,)
+    (N·m/rad, N/m; N·m·s/rad, N·s/m; defaults :data:`PD_GAINS` by joint unit). With a
+    perfect model ``V = T + ½ eᵀ K_p e`` decreases as ``V̇ = −q̄̇ᵀ K_d q̄̇ − P_friction`` and q̄ → q̄*
+    (to within the Coulomb dead band ``|K_p e| ≤ f_c`` when the plant has Coulomb friction).
     """
 
     name = "pd"
 
-    def __init__(self, model: Dynamics, setpoint: Any, kp: Any = (5.0, 5.0, 100.0), kd: Any = (0.8, 0.8, 6.0)) -> None:
+    def __init__(self, model: Dynamics, setpoint: Any, kp: Any = DEFAULT_KP, kd: Any = DEFAULT_KD) -> None:
         self.model = model
-        self.setpoint = as_float_array("setpoint", setpoint, (3,))
+        self.setpoint = as_float_array("setpoint", setpoint, (N_ACTUATED,))
         self.kp, self.kd = _gain("kp", kp), _gain("kd", kd)
 
     def __call__(self, t: float, qbar: np.ndarray, qbar_d: np.ndarray) -> np.ndarray:
-        return self.kp * (self.setpoint - qbar) - self.kd * qbar_d + self.model.gravity(qbar)
+        return self.kp * (self.setpoint - qbar) - self.kd * qbar_d + _static_load(self.model, qbar)
 
     def reference(self, t: Any) -> np.ndarray:
-        return np.broadcast_to(self.setpoint, np.shape(t) + (3,))
+        return np.broadcast_to(self.setpoint, np.shape(t) + (N_ACTUATED,))
 
 
 class ComputedTorque(Controller):
     """Computed torque (inverse dynamics) tracking of ``trajectory`` (Siciliano §8.5).
 
-    ``τ̄ = B̄(q̄) v + C̄ q̄̇ + ḡ = rnea(q̄, q̄̇, v)`` with
-    ``v = q̄̈_r + K_d (q̄̇_r − q̄̇) + K_p (q̄_r − q̄)``. With a perfect model the error
-    ``e = q̄_r − q̄`` obeys ``ë + K_d ė + K_p e = 0``; the defaults
-    ``K_p = ω², K_d = 2ω`` (``omega`` in rad/s) make it critically damped,
-    ``e(t) = (e₀ + (ė₀ + ω e₀) t) e^{−ω t}``.
+    ``τ̄ = actuator_forces(q̄, q̄̇, v) = (B̄ + I_a) v + C̄ q̄̇ + ḡ + f(q̄̇)`` with
+    ``v = q̄̈_r + K_d (q̄̇_r − q̄̇) + K_p (q̄_r − q̄)``: rigid body, rotor inertia and friction
+    of ``model``. With a perfect model the error ``e = q̄_r − q̄`` obeys
+    ``ë + K_d ė + K_p e = 0``; the defaults ``K_p = ω², K_d = 2ω`` (``omega`` in rad/s)
+    make it critically damped, ``e(t) = (e₀ + (ė₀ + ω e₀) t) e^{−ω t}``.
     """
 
     name = "ctc"
@@ -343,7 +478,7 @@ class ComputedTorque(Controller):
     def __call__(self, t: float, qbar: np.ndarray, qbar_d: np.ndarray) -> np.ndarray:
         qr, qrd, qrdd = self.trajectory(t)
         v = qrdd + self.kd * (qrd - qbar_d) + self.kp * (qr - qbar)
-        return self.model.rnea(qbar, qbar_d, v)
+        return self.model.actuator_forces(qbar, qbar_d, v)
 
     def reference(self, t: Any) -> np.ndarray:
         return self.trajectory(t)[0]
@@ -386,11 +521,14 @@ class LimitViolation:
 
 @dataclass(frozen=True, eq=False)
 class SimulationResult:
-    """Samples of a simulation. Shapes: ``t`` (N,); ``qbar``, ``qbar_d``, ``tau``, ``reference`` (N, 3);
-    ``kinetic``, ``potential``, ``work`` (N,) in J.
+    """Samples of a simulation. Shapes: ``t`` (M,); ``qbar``, ``qbar_d``, ``tau``, ``reference``
+    (M, N_ACTUATED); ``kinetic``, ``potential``, ``work``, ``dissipated``, ``offset_work`` (M,) in J.
 
-    ``work`` is ``W(t) = ∫ τ̄ᵀ q̄̇ dt`` (integrated with the state). ``reference`` is
-    None for controllers without one. ``g0`` and ``limits`` are the plant's.
+    ``work`` is ``W(t) = ∫ τ̄ᵀ q̄̇ dt`` and ``dissipated`` ``D(t) = ∫ PSM.dissipated_power(q̄̇) dt``
+    (both integrated with the state by :func:`simulate`); ``offset_work`` is
+    ``f_oᵀ (q̄(t) − q̄(0))``, the work against the constant friction offsets. ``reference`` is
+    None for controllers without one. ``g0`` and ``limits`` are the plant's; ``transitions``
+    counts the Coulomb events (velocity reversals, sticking, breakaway; see the module docstring).
     """
 
     t: np.ndarray
@@ -400,6 +538,8 @@ class SimulationResult:
     kinetic: np.ndarray
     potential: np.ndarray
     work: np.ndarray
+    dissipated: np.ndarray
+    offset_work: np.ndarray
     reference: np.ndarray | None
     violations: tuple[LimitViolation, ...]
     controller: str
@@ -413,31 +553,33 @@ class SimulationResult:
     message: str
     g0: np.ndarray
     limits: JointLimits
+    transitions: int = 0
 
     @property
     def energy(self) -> np.ndarray:
-        """``E = T + U`` (N,) [J]."""
+        """``E = T + U`` (M,) [J]."""
         return self.kinetic + self.potential
 
     @property
     def energy_residual(self) -> np.ndarray:
-        """Power-balance residual ``E(t) − E(0) − W(t)`` (N,) [J]; zero for exact dynamics."""
-        return self.energy - self.energy[0] - self.work
+        """Power-balance residual ``E(t) − E(0) − W(t) + D(t) + f_oᵀ(q̄(t) − q̄(0))`` (M,) [J]; zero for
+        exact integration."""
+        return self.energy - self.energy[0] - self.work + self.dissipated + self.offset_work
 
     @property
     def energy_drift(self) -> float:
-        """``max_t |E(t) − E(0) − W(t)|`` [J]."""
+        """``max_t |energy_residual|`` [J]."""
         return float(np.max(np.abs(self.energy_residual)))
 
     @property
     def energy_scale(self) -> float:
-        """The energy exchanged in the run, ``max(max T, max |U − U(0)|, max |W|)`` [J].
+        """The energy exchanged in the run, ``max(max T, max |U − U(0)|, max |W|, max D)`` [J].
 
         The zero of U is arbitrary (CoMs at the RCM), so drift is relative to this,
         not to E itself.
         """
         return float(max(self.kinetic.max(), np.abs(self.potential - self.potential[0]).max(),
-                         np.abs(self.work).max()))
+                         np.abs(self.work).max(), np.abs(self.dissipated).max(), np.abs(self.offset_work).max()))
 
     @property
     def relative_energy_drift(self) -> float:
@@ -447,7 +589,7 @@ class SimulationResult:
 
     @property
     def tracking_error(self) -> np.ndarray | None:
-        """``q̄_r − q̄`` (N, 3), or None without a reference."""
+        """``q̄_r − q̄`` (M, N_ACTUATED), or None without a reference."""
         return None if self.reference is None else self.reference - self.qbar
 
     def summary(self) -> dict[str, Any]:
@@ -458,11 +600,14 @@ class SimulationResult:
             "rtol": self.rtol, "atol": self.atol, "duration": float(self.t[-1] - self.t[0]),
             "samples": int(self.t.size), "nfev": self.nfev, "wall_time": self.wall_time,
             "success": self.success, "message": self.message, "g0": self.g0.tolist(),
+            "joints": list(self.limits.names),
             "qbar0": self.qbar[0].tolist(), "qbar_final": self.qbar[-1].tolist(),
             "qbar_d_final": self.qbar_d[-1].tolist(),
             "energy_initial": float(self.energy[0]), "energy_final": float(self.energy[-1]),
-            "work_final": float(self.work[-1]), "energy_drift": self.energy_drift,
+            "work_final": float(self.work[-1]), "dissipated_final": float(self.dissipated[-1]),
+            "offset_work_final": float(self.offset_work[-1]), "energy_drift": self.energy_drift,
             "energy_scale": self.energy_scale, "relative_energy_drift": self.relative_energy_drift,
+            "transitions": self.transitions,
             "final_error": None if err is None else err[-1].tolist(),
             "final_error_norm": None if err is None else float(np.linalg.norm(err[-1])),
             "max_error_norm": None if err is None else float(np.linalg.norm(err, axis=1).max()),
@@ -472,16 +617,17 @@ class SimulationResult:
     def format_summary(self) -> str:
         """A few human-readable lines: solver, energy balance, final error, limit violations."""
         s = self.summary()
+        units = ", ".join(UNITS)
         lines = [
             f"PSM simulation: controller {self.controller}, backend {self.backend}, {s['duration']:g} s, "
             f"{self.method} rtol {self.rtol:g} atol {self.atol:g}, g0 = {self.g0.tolist()} m/s²",
             f"solver: {'success' if self.success else 'FAILED: ' + self.message}, {self.nfev} dynamics evaluations, "
-            f"{self.wall_time:.2f} s wall",
+            f"{self.transitions} Coulomb transitions, {self.wall_time:.2f} s wall",
             f"energy: E(0) = {s['energy_initial']:.6g} J, E(end) = {s['energy_final']:.6g} J, "
-            f"controller work W = {s['work_final']:.6g} J",
-            f"energy balance: max |E − E(0) − W| = {self.energy_drift:.3e} J "
+            f"controller work W = {s['work_final']:.6g} J, dissipated by friction D = {s['dissipated_final']:.6g} J",
+            f"energy balance: max |E − E(0) − W + D + f_o·Δq̄| = {self.energy_drift:.3e} J "
             f"(relative {self.relative_energy_drift:.2e} of {self.energy_scale:.4g} J exchanged)",
-            f"final q̄ = [{', '.join(f'{x:.6g}' for x in self.qbar[-1])}] (rad, rad, m)",
+            f"final q̄ = [{', '.join(f'{x:.6g}' for x in self.qbar[-1])}] ({units})",
         ]
         if s["final_error"] is not None:
             lines.append(f"tracking error: final |e| = {s['final_error_norm']:.3e}, "
@@ -504,15 +650,32 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1))
 
 
+def _bounds(psm: PSM) -> list[tuple[int, str, float]]:
+    """``(joint, "lower" | "upper", value)`` of every position limit, in event order."""
+    return [(j, b, float(psm.limits.lower[j] if b == "lower" else psm.limits.upper[j]))
+            for j in range(N_ACTUATED) for b in ("lower", "upper")]
+
+
+def _sampled_violations(psm: PSM, t: np.ndarray, qbar: np.ndarray, j: int, bound: str, limit: float,
+                        covered: np.ndarray) -> list[LimitViolation]:
+    sign = -1.0 if bound == "lower" else 1.0
+    ex_s = sign * (qbar[:, j] - limit)
+    out = []
+    for i, k2 in _runs((ex_s > 0) & ~covered):
+        m = i + int(np.argmax(ex_s[i:k2 + 1]))
+        out.append(LimitViolation(j, psm.limits.names[j], bound, limit, float(t[i]), float(t[k2]),
+                                  bool(k2 == t.size - 1), float(ex_s[m]), float(t[m]), UNITS[j], "samples"))
+    return out
+
+
 def _position_violations(psm: PSM, sol: Any, t: np.ndarray, qbar: np.ndarray,
-                         t_events: Sequence[np.ndarray]) -> list[LimitViolation]:
+                         t_events: Sequence[Any]) -> list[LimitViolation]:
     """Intervals outside ``psm.limits`` from the located crossings, the dense output and the samples."""
     from scipy.optimize import minimize_scalar
 
     t0, t1 = float(t[0]), float(t[-1])
     out = []
-    for k, (j, bound) in enumerate((j, b) for j in range(3) for b in ("lower", "upper")):
-        limit = float(psm.limits.lower[j] if bound == "lower" else psm.limits.upper[j])
+    for k, (j, bound, limit) in enumerate(_bounds(psm)):
         sign = -1.0 if bound == "lower" else 1.0
 
         def excess(tt, j=j, sign=sign, limit=limit):
@@ -540,33 +703,131 @@ def _position_violations(psm: PSM, sol: Any, t: np.ndarray, qbar: np.ndarray,
             out.append(LimitViolation(j, psm.limits.names[j], bound, limit, float(a), float(b), bool(b == t1),
                                       float(em), float(tm), UNITS[j]))
         # excursions inside one solver step (no sign change at step ends): from the samples
-        ex_s = sign * (qbar[:, j] - limit)
         covered = np.zeros(t.size, dtype=bool)
         for a, b in intervals:
             covered |= (t >= a) & (t <= b)
-        for i, k2 in _runs((ex_s > 0) & ~covered):
-            m = i + int(np.argmax(ex_s[i:k2 + 1]))
-            out.append(LimitViolation(j, psm.limits.names[j], bound, limit, float(t[i]), float(t[k2]),
-                                      bool(k2 == t.size - 1), float(ex_s[m]), float(t[m]), UNITS[j], "samples"))
+        out += _sampled_violations(psm, t, qbar, j, bound, limit, covered)
     return out
 
 
 def _effort_violations(psm: PSM, t: np.ndarray, tau: np.ndarray) -> list[LimitViolation]:
     out = []
-    for j in range(3):
+    for j in range(N_ACTUATED):
         limit = float(psm.limits.effort[j])
         ex = np.abs(tau[:, j]) - limit
         for i, k in _runs(ex > 0):
             m = i + int(np.argmax(ex[i:k + 1]))
             out.append(LimitViolation(j, psm.limits.names[j], "effort", limit, float(t[i]), float(t[k]),
-                                      bool(k == t.size - 1), float(ex[m]), float(t[m]),
-                                      ("N·m", "N·m", "N")[j], "samples"))
+                                      bool(k == t.size - 1), float(ex[m]), float(t[m]), EFFORT_UNITS[j], "samples"))
     return out
 
 
 # ---------------------------------------------------------------------------------------------
-# Simulation
+# The closed loop, its Coulomb discontinuities, and the integration
 # ---------------------------------------------------------------------------------------------
+class _ClosedLoop:
+    """The closed-loop vector field ``q̄̈ = FD(q̄, q̄̇, u(t, q̄, q̄̇))`` and its sticking modes.
+
+    ``held`` (sorted joint indices) are joints stuck at ``q̄̇_j = 0``. The field is affine in
+    the Coulomb sign values ``σ`` of those joints (plant and controller alike), so with
+    ``f0`` the field at ``q̄̇_held = 0`` (``sign(0) = 0``) and ``G`` its one-sided differences,
+    ``f(σ) = f0 + G σ``; Filippov's sliding field takes the σ that makes ``q̄̈_held = 0``.
+    """
+
+    def __init__(self, psm: PSM, dyn: Any, control: Callable[[float, np.ndarray, np.ndarray], np.ndarray]) -> None:
+        self.dyn, self.control = dyn, control
+        self.sticky = tuple(int(j) for j in np.flatnonzero(psm.actuation.coulomb > 0))
+        self.evaluations = 0
+
+    def accel(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(q̄̈, τ̄)`` of the unconstrained closed loop."""
+        tau = self.control(t, q, qd)
+        qdd = np.asarray(self.dyn.forward_dynamics(q, qd, tau), dtype=float)
+        self.evaluations += 1
+        if qdd.shape != (N_ACTUATED,) or not np.all(np.isfinite(qdd)):
+            raise FloatingPointError(f"forward dynamics gave non-finite accelerations {qdd} at t = {t:g} s, q̄ = {q}")
+        return qdd, tau
+
+    def _one_sided(self, t: float, q: np.ndarray, qd: np.ndarray, j: int, side: float,
+                   held: Sequence[int]) -> np.ndarray:
+        v = qd.copy()
+        v[j] = side * _ONE_SIDED
+        return self.sliding(t, q, v, held)[0] if held else self.accel(t, q, v)[0]
+
+    def sliding(self, t: float, q: np.ndarray, qd: np.ndarray,
+                held: Sequence[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray]:
+        """``(q̄̈, τ̄, σ, G_held)`` with the joints ``held`` at zero velocity; σ None if it has no solution."""
+        held = list(held)
+        qd = qd.copy()
+        qd[held] = 0.0
+        f0, tau = self.accel(t, q, qd)
+        G = np.zeros((N_ACTUATED, len(held)))
+        if not held:
+            return f0, tau, np.zeros(0), G
+        for i, j in enumerate(held):
+            up, dn = qd.copy(), qd.copy()
+            up[j], dn[j] = _ONE_SIDED, -_ONE_SIDED
+            G[:, i] = 0.5 * (self.accel(t, q, up)[0] - self.accel(t, q, dn)[0])
+        try:
+            sigma = np.linalg.solve(G[held, :], -f0[held])
+        except np.linalg.LinAlgError:
+            return f0, tau, None, G
+        if not np.all(np.isfinite(sigma)):
+            return f0, tau, None, G
+        qdd = f0 + G @ sigma
+        qdd[held] = 0.0
+        return qdd, tau, sigma, G
+
+    def classify(self, t: float, q: np.ndarray, qd: np.ndarray, candidates: Sequence[int]) -> list[int]:
+        """The joints among ``candidates`` (at zero velocity) that stick: the largest set whose sliding
+        field exists with attracting sides (``G_jj < 0``) and ``|σ_j| ≤ 1``; the others slip."""
+        held = sorted(candidates)
+        while held:
+            _, _, sigma, G = self.sliding(t, q, qd, held)
+            diag = G[held, np.arange(len(held))]
+            if sigma is None:
+                score = diag                                     # drop the least attracting
+            else:
+                score = np.where(diag < 0, np.abs(sigma) - (1.0 + STICK_TOL), np.inf)
+            if sigma is not None and np.all(score <= 0):
+                break
+            held.pop(int(np.argmax(score)))
+        return held
+
+    def direction(self, t: float, q: np.ndarray, qd: np.ndarray, j: int, held: Sequence[int]) -> float:
+        """+1 or −1: the side to which joint ``j`` (at zero velocity, not held) moves off."""
+        a_up = self._one_sided(t, q, qd, j, +1.0, held)[j]
+        a_dn = self._one_sided(t, q, qd, j, -1.0, held)[j]
+        if a_up > 0 and a_dn >= 0:
+            return 1.0
+        if a_dn < 0 and a_up <= 0:
+            return -1.0
+        if a_up > 0 and a_dn < 0:                            # repelling: the stronger side
+            return 1.0 if a_up >= -a_dn else -1.0
+        return 1.0 if a_up + a_dn >= 0 else -1.0             # both sides attract (borderline sticking)
+
+
+class _Piecewise:
+    """Dense output of consecutive solver segments: ``sol(t)`` (dim,) or (dim, M)."""
+
+    def __init__(self, pieces: Sequence[tuple[float, Any]]) -> None:
+        self.starts = np.array([p[0] for p in pieces])
+        self.fns = [p[1] for p in pieces]
+
+    def __call__(self, t: Any) -> np.ndarray:
+        t = np.asarray(t, dtype=float)
+        tt = np.atleast_1d(t)
+        k = np.clip(np.searchsorted(self.starts, tt, side="right") - 1, 0, len(self.fns) - 1)
+        out = None
+        for i in np.unique(k):
+            m = k == i
+            part = np.asarray(self.fns[i](tt[m]))
+            if out is None:
+                out = np.empty((part.shape[0], tt.size))
+            out[:, m] = part
+        return out[:, 0] if t.ndim == 0 else out
+
+
 def _check_positive(name: str, value: Any) -> float:
     x = as_finite_scalar(name, value)
     if x <= 0:
@@ -575,19 +836,22 @@ def _check_positive(name: str, value: Any) -> float:
 
 
 def simulate(psm: PSM, controller: Callable[[float, np.ndarray, np.ndarray], Any], qbar0: Any,
-             qbar_d0: Any = (0.0, 0.0, 0.0), duration: float = 1.0, *, backend: str | Dynamics = "newton-euler",
+             qbar_d0: Any = None, duration: float = 1.0, *, backend: str | Dynamics = "newton-euler",
              method: str = "DOP853", rtol: float = 1e-10, atol: float = 1e-12, max_step: float = math.inf,
              sample_rate: float = 200.0, progress: bool | None = None) -> SimulationResult:
-    """Integrate ``q̄̈ = B̄⁻¹(q̄)(τ̄ − C̄(q̄, q̄̇) q̄̇ − ḡ(q̄))`` with ``τ̄ = controller(t, q̄, q̄̇)``.
+    """Integrate ``(B̄ + I_a) q̄̈ = τ̄ − f(q̄̇) − C̄ q̄̇ − ḡ`` (``psm``'s forward dynamics) with ``τ̄ = controller(t, q̄, q̄̇)``.
 
     Parameters
     ----------
-    psm : the plant (geometry, inertials, gravity ``g0`` in frame 0, limits).
-    controller : callable ``(t [s], q̄ (3,), q̄̇ (3,)) -> τ̄ (3,)`` [N·m, N·m, N]; a
-        :class:`Controller` also provides the reference for the tracking error.
-    qbar0, qbar_d0 : initial state (3,) [rad, rad, m] and [rad/s, rad/s, m/s].
+    psm : the plant (geometry, bodies, inertials, actuation, gravity ``g0`` in frame 0, limits).
+    controller : callable ``(t [s], q̄ (N_ACTUATED,), q̄̇ (N_ACTUATED,)) -> τ̄ (N_ACTUATED,)``
+        [N·m, N]; a :class:`Controller` also provides the reference for the tracking error.
+    qbar0, qbar_d0 : initial state (N_ACTUATED,) [rad, m] and [rad/s, m/s] (default at rest).
     duration : simulated time [s] (> 0).
-    backend : a name in :data:`BACKENDS` or an object with ``forward_dynamics``.
+    backend : a name in :data:`BACKENDS` or an object with ``forward_dynamics``. ``"mujoco"``
+        hands the run to ``dvrk_model.mjcf.simulate_mujoco(psm, controller, qbar0, qbar_d0,
+        duration, sample_rate=, progress=)``, which returns a :class:`SimulationResult`
+        (``method``, ``rtol``, ``atol``, ``max_step`` do not apply to it).
     method, rtol, atol, max_step : passed to :func:`scipy.integrate.solve_ivp`
         (``method`` in :data:`METHODS`; the default DOP853 is 8th-order explicit,
         apt for this non-stiff system at tight tolerances).
@@ -595,7 +859,8 @@ def simulate(psm: PSM, controller: Callable[[float, np.ndarray, np.ndarray], Any
     progress : show a tqdm bar on stderr (None: only on a terminal, after 2 s).
 
     Returns a :class:`SimulationResult`. Joint-limit violations are reported in
-    it; they do not change the motion.
+    it; they do not change the motion. Coulomb friction: see the module docstring
+    (velocity zeros located as events, sticking by Filippov's sliding field).
 
     >>> arm = PSM(g0=(0, 0, 0))
     >>> r = simulate(arm, ZeroTorque(), [0, 0, 0.1], [0.5, 0, 0], duration=0.2, progress=False)
@@ -608,8 +873,8 @@ def simulate(psm: PSM, controller: Callable[[float, np.ndarray, np.ndarray], Any
         raise ValueError(f"psm must be a dvrk_model.PSM; got {type(psm).__name__}")
     if not callable(controller):
         raise ValueError(f"controller must be callable (t, qbar, qbar_d) -> tau; got {type(controller).__name__}")
-    q0 = as_float_array("qbar0", qbar0, (3,))
-    qd0 = as_float_array("qbar_d0", qbar_d0, (3,))
+    q0 = as_float_array("qbar0", qbar0, (N_ACTUATED,))
+    qd0 = _zeros() if qbar_d0 is None else as_float_array("qbar_d0", qbar_d0, (N_ACTUATED,))
     duration = _check_positive("duration", duration)
     rtol, atol = _check_positive("rtol", rtol), _check_positive("atol", atol)
     sample_rate = _check_positive("sample_rate", sample_rate)
@@ -618,7 +883,10 @@ def simulate(psm: PSM, controller: Callable[[float, np.ndarray, np.ndarray], Any
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
     if isinstance(backend, str):
-        backend_name, dyn = backend, dynamics_backend(psm, backend)
+        if backend == "mujoco":
+            return _mujoco_simulator()(psm, controller, q0, qd0, duration, sample_rate=sample_rate, progress=progress)
+        dyn = dynamics_backend(psm, backend)
+        backend_name = dyn.backend if isinstance(dyn, PSM) else backend
     elif hasattr(backend, "forward_dynamics"):
         backend_name, dyn = type(backend).__name__, backend
     else:
@@ -633,130 +901,237 @@ def simulate(psm: PSM, controller: Callable[[float, np.ndarray, np.ndarray], Any
 
     def control(t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         tau = np.asarray(controller(t, q, qd), dtype=float)
-        if tau.shape != (3,) or not np.all(np.isfinite(tau)):
-            raise ValueError(f"controller must return 3 finite joint forces; got {tau!r} at t = {t:g} s")
+        if tau.shape != (N_ACTUATED,) or not np.all(np.isfinite(tau)):
+            raise ValueError(f"controller must return {N_ACTUATED} finite joint forces; got {tau!r} at t = {t:g} s")
         return tau
 
-    def rhs(t: float, y: np.ndarray) -> np.ndarray:
-        q, qd = y[:3], y[3:6]
-        tau = control(t, q, qd)
-        qdd = np.asarray(dyn.forward_dynamics(q, qd, tau), dtype=float)
-        if not np.all(np.isfinite(qdd)):
-            raise FloatingPointError(f"forward dynamics gave non-finite accelerations {qdd} at t = {t:g} s, q̄ = {q}")
-        if t > reached[0]:
-            bar.update(min(t, duration) - reached[0])
-            reached[0] = min(t, duration)
-        return np.concatenate([qd, qdd, [tau @ qd]])
+    loop = _ClosedLoop(psm, dyn, control)
+    bounds = _bounds(psm)
 
-    events = []
-    for j in range(3):
-        for bound in ("lower", "upper"):
-            lim = float(psm.limits.lower[j] if bound == "lower" else psm.limits.upper[j])
-            events.append(lambda t, y, j=j, lim=lim: y[j] - lim)
+    def segment(held: list[int], moving: dict[int, float]) -> tuple[Callable, list, list]:
+        """RHS and events of one smooth piece: ``held`` joints stuck, ``moving`` sticky joints → their side."""
+
+        def rhs(t: float, y: np.ndarray) -> np.ndarray:
+            q, qd = y[_Q], y[_V].copy()
+            if held:
+                qd[held] = 0.0
+                qdd, tau, _, _ = loop.sliding(t, q, qd, held)
+            else:
+                qdd, tau = loop.accel(t, q, qd)
+            if t > reached[0]:
+                bar.update(min(t, duration) - reached[0])
+                reached[0] = min(t, duration)
+            return np.concatenate([qd, qdd, [tau @ qd, float(psm.dissipated_power(qd))]])
+
+        events: list[Callable] = [lambda t, y, j=j, lim=lim: y[j] - lim for j, _, lim in bounds]
+        kinds: list[tuple[str, int]] = []
+        for j, side in moving.items():                   # a sliding joint's velocity reaches zero
+            stop = (lambda t, y, j=j: y[N + j])
+            stop.terminal, stop.direction = True, -side
+            events.append(stop)
+            kinds.append(("stop", j))
+        for i, j in enumerate(held):                     # a stuck joint's friction saturates
+
+            def slip(t: float, y: np.ndarray, i: int = i) -> float:
+                sigma = loop.sliding(t, y[_Q], y[_V], held)[2]
+                return 1.0 if sigma is None else abs(sigma[i]) - (1.0 + STICK_TOL)
+
+            slip.terminal, slip.direction = True, 1.0
+            events.append(slip)
+            kinds.append(("slip", j))
+        return rhs, events, kinds
+
+    def sides(t: float, y: np.ndarray, held: list[int]) -> dict[int, float]:
+        qd = y[_V]
+        return {j: (float(np.sign(qd[j])) if qd[j] != 0 else loop.direction(t, y[_Q], qd, j, held))
+                for j in loop.sticky if j not in held}
 
     start = time.perf_counter()
+    y0 = np.concatenate([q0, qd0, [0.0, 0.0]])
+    t0, y_first = 0.0, y0.copy()
+    pieces: list[tuple[float, Any]] = []
+    limit_times: list[list[float]] = [[] for _ in bounds]
+    transitions, status, message = 0, 0, ""
     try:
-        sol = solve_ivp(rhs, (0.0, duration), np.concatenate([q0, qd0, [0.0]]), method=method, rtol=rtol,
-                        atol=atol, max_step=max_step, dense_output=True, events=events)
+        held = loop.classify(t0, y0[_Q], y0[_V], [j for j in loop.sticky if y0[N + j] == 0])
+        while True:
+            rhs, events, kinds = segment(held, sides(t0, y0, held))
+            sol = solve_ivp(rhs, (t0, duration), y0, method=method, rtol=rtol, atol=atol, max_step=max_step,
+                            dense_output=True, events=events)
+            if sol.t.size >= 2 and sol.t[-1] > sol.t[0]:
+                pieces.append((float(sol.t[0]), sol.sol))
+            for k in range(len(bounds)):
+                limit_times[k] += [float(x) for x in sol.t_events[k]]
+            status, message = int(sol.status), str(sol.message)
+            t0, y0 = float(sol.t[-1]), sol.y[:, -1].copy()
+            if status != 1:                                  # end reached (0) or the solver failed (−1)
+                break
+            transitions += 1
+            candidates, forced = set(held), set()
+            for (kind, j), te in zip(kinds, sol.t_events[len(bounds):]):
+                if len(te):
+                    if kind == "stop":
+                        candidates.add(j)
+                    else:                                    # breakaway: it slips, whatever rounding says
+                        candidates.discard(j)
+                        forced.add(j)
+            y0[[N + j for j in sorted(candidates | forced)]] = 0.0
+            if t0 >= duration:
+                status, message = 0, "The solver successfully reached the end of the integration interval."
+                break
+            if transitions >= MAX_TRANSITIONS:
+                status, message = -1, (f"more than {MAX_TRANSITIONS} Coulomb transitions (stick-slip chatter) by "
+                                       f"t = {t0:.6g} s")
+                break
+            held = loop.classify(t0, y0[_Q], y0[_V], sorted(candidates))
     finally:
         bar.close()
     wall = time.perf_counter() - start
-    if sol.t.size < 2:
-        raise FloatingPointError(f"the solver made no step from t = 0: {sol.message}")
+    if not pieces:
+        raise FloatingPointError(f"the solver made no step from t = 0: {message}")
 
-    t_end = float(sol.t[-1])
-    n = max(2, int(math.ceil(t_end * sample_rate)) + 1)
-    t = np.linspace(0.0, t_end, n)
-    y = sol.sol(t).T
-    y[0], y[-1] = sol.y[:, 0], sol.y[:, -1]                 # exact end points, not interpolated
-    q, qd, work = y[:, :3], y[:, 3:6], y[:, 6]
+    dense = _Piecewise(pieces)
+    n = max(2, int(math.ceil(t0 * sample_rate)) + 1)
+    t = np.linspace(0.0, t0, n)
+    y = dense(t).T
+    y[0], y[-1] = y_first, y0                              # exact end points, not interpolated
+    q, qd = y[:, _Q], y[:, _V]
     tau = np.array([control(ti, qi, qdi) for ti, qi, qdi in zip(t, q, qd)])
     ref_fn = getattr(controller, "reference", None)
     ref = None if ref_fn is None else ref_fn(t)
     ref = None if ref is None else np.array(np.broadcast_to(ref, q.shape), dtype=float)
-    violations = _position_violations(psm, sol.sol, t, q, sol.t_events) + _effort_violations(psm, t, tau)
+    violations = _position_violations(psm, dense, t, q, limit_times) + _effort_violations(psm, t, tau)
     violations.sort(key=lambda v: (v.t_start, v.joint))
     return SimulationResult(
         t=t, qbar=q, qbar_d=qd, tau=tau, kinetic=psm.kinetic_energy(q, qd), potential=psm.potential_energy(q),
-        work=work, reference=ref, violations=tuple(violations),
-        controller=getattr(controller, "name", type(controller).__name__), backend=backend_name, method=method,
-        rtol=rtol, atol=atol, nfev=int(sol.nfev), wall_time=wall, success=bool(sol.success),
-        message=str(sol.message), g0=np.array(psm.g0, dtype=float), limits=psm.limits)
+        work=y[:, _W], dissipated=y[:, _D], offset_work=(q - q[0]) @ psm.actuation.offset, reference=ref,
+        violations=tuple(violations), controller=getattr(controller, "name", type(controller).__name__),
+        backend=backend_name, method=method, rtol=rtol, atol=atol, nfev=loop.evaluations, wall_time=wall,
+        success=status == 0, message=message, g0=np.array(psm.g0, dtype=float), limits=psm.limits,
+        transitions=transitions)
+
+
+def result_from_samples(psm: PSM, controller: Callable[[float, np.ndarray, np.ndarray], Any], t: Any, qbar: Any,
+                        qbar_d: Any, *, backend: str, method: str = "", work: Any = None, dissipated: Any = None,
+                        nfev: int = 0, wall_time: float = 0.0, success: bool = True, message: str = "",
+                        rtol: float = math.nan, atol: float = math.nan, transitions: int = 0) -> SimulationResult:
+    """A :class:`SimulationResult` from sampled states of another integrator (e.g. MuJoCo).
+
+    ``t`` (M,) increasing [s], ``qbar``, ``qbar_d`` (M, N_ACTUATED). ``τ̄`` is the controller at
+    the samples; ``work`` and ``dissipated`` (M,), if not given, are the trapezoid rule on the
+    sampled ``τ̄ᵀ q̄̇`` and ``PSM.dissipated_power(q̄̇)`` (second order in the sample period, so
+    the power balance then measures the sampling as well as the integration). Limit
+    violations come from the samples only (``located="samples"``).
+    """
+    t = np.asarray(t, dtype=float)
+    if t.ndim != 1 or t.size < 2 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+        raise ValueError(f"t must be a 1-d array of at least 2 finite increasing times [s]; got shape {t.shape}")
+    q = as_float_array("qbar", qbar, (t.size, N_ACTUATED))
+    qd = as_float_array("qbar_d", qbar_d, (t.size, N_ACTUATED))
+    tau = np.array([np.asarray(controller(ti, qi, qdi), dtype=float) for ti, qi, qdi in zip(t, q, qd)])
+    tau = as_float_array("controller output", tau, (t.size, N_ACTUATED))
+
+    def trapezoid(p: np.ndarray) -> np.ndarray:
+        return np.concatenate([[0.0], np.cumsum(0.5 * (p[1:] + p[:-1]) * np.diff(t))])
+
+    W = trapezoid(np.einsum("ij,ij->i", tau, qd)) if work is None else as_float_array("work", work, (t.size,))
+    D = (trapezoid(np.asarray(psm.dissipated_power(qd))) if dissipated is None
+         else as_float_array("dissipated", dissipated, (t.size,)))
+    ref_fn = getattr(controller, "reference", None)
+    ref = None if ref_fn is None else ref_fn(t)
+    ref = None if ref is None else np.array(np.broadcast_to(ref, q.shape), dtype=float)
+    none = np.zeros(t.size, dtype=bool)
+    violations = [v for j, b, lim in _bounds(psm) for v in _sampled_violations(psm, t, q, j, b, lim, none)]
+    violations += _effort_violations(psm, t, tau)
+    violations.sort(key=lambda v: (v.t_start, v.joint))
+    return SimulationResult(
+        t=t, qbar=q, qbar_d=qd, tau=tau, kinetic=psm.kinetic_energy(q, qd), potential=psm.potential_energy(q),
+        work=W, dissipated=D, offset_work=(q - q[0]) @ psm.actuation.offset, reference=ref,
+        violations=tuple(violations), controller=getattr(controller, "name", type(controller).__name__),
+        backend=backend, method=method, rtol=rtol, atol=atol, nfev=int(nfev), wall_time=float(wall_time),
+        success=bool(success), message=message, g0=np.array(psm.g0, dtype=float), limits=psm.limits,
+        transitions=int(transitions))
 
 
 # ---------------------------------------------------------------------------------------------
 # Plot
 # ---------------------------------------------------------------------------------------------
+_SUBSCRIPTS = str.maketrans("0123456789", "₀₁₂₃₄₅₆₇₈₉")
+
+
+def _label(j: int) -> str:
+    return f"q̄{str(j + 1).translate(_SUBSCRIPTS)} {ACTUATED[j]}"
+
+
 def plot_result(result: SimulationResult, path: str, *, title: str | None = None) -> str:
-    """Six panels: yaw and pitch, insertion (with reference and limits), tracking error, joint forces,
-    energies, power-balance residual. Written atomically (PNG, or any format matplotlib knows by suffix)."""
+    """Panels: the joints (one panel per joint unit, with reference and limits), tracking error, joint
+    forces, energies, power-balance residual. Written atomically (PNG, or any format matplotlib knows
+    by suffix)."""
     from .draw import new_figure, save_figure
 
     r, limits = result, result.limits
+    groups: dict[str, list[int]] = {}
+    for j, u in enumerate(UNITS):
+        groups.setdefault(u, []).append(j)
+    G = len(groups)
     fig = new_figure(figsize=(12, 10.5))
-    axs = fig.subplots(3, 2, sharex=True)
-    colors = ("tab:blue", "tab:orange", "tab:green")
-    labels = ("q̄₁ yaw", "q̄₂ pitch", "q̄₃ insertion")
+    grid = fig.add_gridspec(3, 2 * G)
+    top = [fig.add_subplot(grid[0, 2 * g:2 * g + 2]) for g in range(G)]
+    mid = [fig.add_subplot(grid[1, :G], sharex=top[0]), fig.add_subplot(grid[1, G:], sharex=top[0])]
+    low = [fig.add_subplot(grid[2, :G], sharex=top[0]), fig.add_subplot(grid[2, G:], sharex=top[0])]
+    color = [f"C{j}" for j in range(N_ACTUATED)]
 
-    ax = axs[0, 0]
-    for j in (0, 1):
-        ax.plot(r.t, r.qbar[:, j], color=colors[j], label=labels[j])
-        if r.reference is not None:
-            ax.plot(r.t, r.reference[:, j], color=colors[j], ls="--", lw=1, label=f"{labels[j][:3]} reference")
-        for lim in (limits.lower[j], limits.upper[j]):
-            ax.axhline(lim, color=colors[j], ls=":", lw=0.8)
-    ax.set_ylabel("angle [rad]")
-    ax.set_title("yaw and pitch (dotted: joint limits)")
-    ax.legend(fontsize=8, loc="best")
+    for ax, (unit, joints) in zip(top, groups.items()):
+        for j in joints:
+            ax.plot(r.t, r.qbar[:, j], color=color[j], label=_label(j))
+            if r.reference is not None:
+                ax.plot(r.t, r.reference[:, j], color=color[j], ls="--", lw=1, label=f"{_label(j)} reference")
+            for lim in (limits.lower[j], limits.upper[j]):
+                ax.axhline(lim, color=color[j], ls=":", lw=0.8)
+        ax.set_ylabel(f"[{unit}]")
+        ax.set_title(f"{' and '.join(ACTUATED[j] for j in joints)} (dotted: joint limits)")
+        ax.legend(fontsize=8, loc="best")
 
-    ax = axs[0, 1]
-    ax.plot(r.t, r.qbar[:, 2], color=colors[2], label=labels[2])
-    if r.reference is not None:
-        ax.plot(r.t, r.reference[:, 2], color=colors[2], ls="--", lw=1, label="q̄₃ reference")
-    for lim in (limits.lower[2], limits.upper[2]):
-        ax.axhline(lim, color="grey", ls=":", lw=0.8)
-    ax.set_ylabel("insertion [m]")
-    ax.set_title("insertion past the RCM (dotted: limits)")
-    ax.legend(fontsize=8, loc="best")
-
-    ax = axs[1, 0]
+    ax = mid[0]
     if r.tracking_error is not None:
         err = np.abs(r.tracking_error)
-        for j in range(3):
-            ax.semilogy(r.t, np.maximum(err[:, j], 1e-17), color=colors[j], label=f"|e{j + 1}| [{UNITS[j]}]")
+        for j in range(N_ACTUATED):
+            ax.semilogy(r.t, np.maximum(err[:, j], 1e-17), color=color[j], label=f"|e{j + 1}| [{UNITS[j]}]")
         ax.set_title("tracking error |q̄_ref − q̄|")
     else:
         dev = np.abs(r.qbar - r.qbar[0])
-        for j in range(3):
-            ax.semilogy(r.t, np.maximum(dev[:, j], 1e-17), color=colors[j], label=f"|Δq̄{j + 1}| [{UNITS[j]}]")
+        for j in range(N_ACTUATED):
+            ax.semilogy(r.t, np.maximum(dev[:, j], 1e-17), color=color[j], label=f"|Δq̄{j + 1}| [{UNITS[j]}]")
         ax.set_title("deviation from the initial pose |q̄ − q̄(0)|")
     ax.legend(fontsize=8, loc="best")
 
-    ax = axs[1, 1]
-    for j in range(3):
-        ax.plot(r.t, r.tau[:, j], color=colors[j], label=f"τ̄{j + 1} [{('N·m', 'N·m', 'N')[j]}]")
+    ax = mid[1]
+    for j in range(N_ACTUATED):
+        ax.plot(r.t, r.tau[:, j], color=color[j], label=f"τ̄{j + 1} [{EFFORT_UNITS[j]}]")
     ax.set_title("joint forces of the controller")
     ax.legend(fontsize=8, loc="best")
 
-    ax = axs[2, 0]
+    ax = low[0]
     ax.plot(r.t, r.kinetic, label="kinetic T")
     ax.plot(r.t, r.potential - r.potential[0], label="potential U − U(0)")
     ax.plot(r.t, r.work, ls="--", label="controller work W")
+    if np.any(r.dissipated) or np.any(r.offset_work):
+        ax.plot(r.t, r.dissipated, ls="-.", label="dissipated by friction D")
     ax.plot(r.t, r.energy - r.energy[0], color="k", lw=0.8, label="E − E(0)")
     ax.set_ylabel("energy [J]")
     ax.set_xlabel("t [s]")
     ax.set_title("energy")
     ax.legend(fontsize=8, loc="best")
 
-    ax = axs[2, 1]
+    ax = low[1]
     ax.plot(r.t, r.energy_residual, color="k")
     ax.set_ylabel("[J]")
     ax.set_xlabel("t [s]")
-    ax.set_title(f"power balance E − E(0) − W  (max {r.energy_drift:.1e} J, "
+    ax.set_title(f"power balance E − E(0) − W + D  (max {r.energy_drift:.1e} J, "
                  f"relative {r.relative_energy_drift:.1e})")
     ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
 
-    for a in axs.flat:
+    for a in fig.axes:
         a.grid(True, alpha=0.3)
     head = title or (f"PSM simulation — controller {r.controller}, backend {r.backend}, "
                      f"{r.method} rtol {r.rtol:g}, g0 = {np.round(r.g0, 3).tolist()} m/s²")
@@ -769,6 +1144,18 @@ def plot_result(result: SimulationResult, path: str, *, title: str | None = None
 # ---------------------------------------------------------------------------------------------
 # Command line
 # ---------------------------------------------------------------------------------------------
+#: Command-line defaults per actuated joint (rad or m; sine amplitudes likewise).
+CLI_DEFAULTS = {
+    "qbar0": {"yaw": 0.0, "pitch": 0.0, "insertion": 0.1},
+    "target": {"yaw": 0.4, "pitch": 0.3, "insertion": 0.15},
+    "amplitude": {"yaw": 0.4, "pitch": 0.3, "insertion": 0.05},
+}
+
+
+def _defaults(key: str) -> list[float]:
+    return [CLI_DEFAULTS[key][name] for name in ACTUATED]
+
+
 def _build_controller(args: argparse.Namespace, model: Dynamics) -> Controller:
     if args.controller == "none":
         return ZeroTorque()
@@ -784,9 +1171,19 @@ def _build_controller(args: argparse.Namespace, model: Dynamics) -> Controller:
     return ComputedTorque(model, traj, omega=args.omega)
 
 
+def _joint_metavar(prefix: str) -> tuple[str, ...]:
+    return tuple(f"{prefix}{j + 1}" for j in range(N_ACTUATED))
+
+
+def _units(per_unit: str) -> str:
+    return ", ".join(per_unit.format(u) for u in UNITS)
+
+
 def _parser() -> argparse.ArgumentParser:
     from ._cli import OneLineParser, finite_float, positive_float
 
+    joints = ", ".join(f"{n} [{u}]" for n, u in zip(ACTUATED, UNITS))
+    fmt = lambda v: " ".join(f"{x:g}" for x in v)          # noqa: E731
     p = OneLineParser(prog="python -m dvrk_model.simulate",
                       description="Simulate the PSM (without wrist) under a controller; print a summary, "
                                   "optionally plot it. Joint-limit violations are reported, not prevented.")
@@ -794,29 +1191,37 @@ def _parser() -> argparse.ArgumentParser:
                    help="none: zero torque; gravity: gravity compensation; pd: PD + gravity compensation to "
                         "--target; ctc: computed torque tracking --trajectory (default: none)")
     p.add_argument("--duration", type=positive_float, default=2.0, help="simulated time [s] (default 2)")
-    p.add_argument("--qbar0", type=finite_float, nargs=3, default=[0.0, 0.0, 0.1], metavar=("Q1", "Q2", "Q3"),
-                   help="initial q̄: yaw [rad], pitch [rad], insertion [m] (default 0 0 0.1)")
-    p.add_argument("--qbar-d0", type=finite_float, nargs=3, default=[0.0, 0.0, 0.0], metavar=("V1", "V2", "V3"),
-                   help="initial q̄̇ [rad/s, rad/s, m/s] (default 0)")
-    p.add_argument("--target", type=finite_float, nargs=3, default=[0.4, 0.3, 0.15], metavar=("Q1", "Q2", "Q3"),
-                   help="pd set point, or end of the ctc quintic (default 0.4 0.3 0.15)")
-    p.add_argument("--kp", type=finite_float, nargs=3, default=[5.0, 5.0, 100.0], metavar=("K1", "K2", "K3"),
-                   help="pd stiffness [N·m/rad, N·m/rad, N/m] (default 5 5 100)")
-    p.add_argument("--kd", type=finite_float, nargs=3, default=[0.8, 0.8, 6.0], metavar=("D1", "D2", "D3"),
-                   help="pd damping [N·m·s/rad, N·m·s/rad, N·s/m] (default 0.8 0.8 6)")
+    p.add_argument("--qbar0", type=finite_float, nargs=N_ACTUATED, default=_defaults("qbar0"),
+                   metavar=_joint_metavar("Q"), help=f"initial q̄: {joints} (default {fmt(_defaults('qbar0'))})")
+    p.add_argument("--qbar-d0", type=finite_float, nargs=N_ACTUATED, default=[0.0] * N_ACTUATED,
+                   metavar=_joint_metavar("V"), help=f"initial q̄̇ [{_units('{}/s')}] (default 0)")
+    p.add_argument("--target", type=finite_float, nargs=N_ACTUATED, default=_defaults("target"),
+                   metavar=_joint_metavar("Q"),
+                   help=f"pd set point, or end of the ctc quintic (default {fmt(_defaults('target'))})")
+    p.add_argument("--kp", type=finite_float, nargs=N_ACTUATED, default=list(DEFAULT_KP), metavar=_joint_metavar("K"),
+                   help=f"pd stiffness [{', '.join(f'N·m/{u}' if u == 'rad' else f'N/{u}' for u in UNITS)}] "
+                        f"(default {fmt(DEFAULT_KP)})")
+    p.add_argument("--kd", type=finite_float, nargs=N_ACTUATED, default=list(DEFAULT_KD), metavar=_joint_metavar("D"),
+                   help=f"pd damping (default {fmt(DEFAULT_KD)})")
     p.add_argument("--trajectory", choices=("sine", "quintic"), default="sine",
                    help="ctc reference: sine about --qbar0, or quintic from --qbar0 to --target (default sine)")
-    p.add_argument("--amplitude", type=finite_float, nargs=3, default=[0.4, 0.3, 0.05], metavar=("A1", "A2", "A3"),
-                   help="sine amplitudes [rad, rad, m] (default 0.4 0.3 0.05)")
+    p.add_argument("--amplitude", type=finite_float, nargs=N_ACTUATED, default=_defaults("amplitude"),
+                   metavar=_joint_metavar("A"),
+                   help=f"sine amplitudes [{', '.join(UNITS)}] (default {fmt(_defaults('amplitude'))})")
     p.add_argument("--frequency", type=positive_float, default=0.5, help="sine frequency [Hz] (default 0.5)")
     p.add_argument("--move-time", type=positive_float, default=None, help="quintic duration [s] (default duration/2)")
     p.add_argument("--omega", type=positive_float, default=10.0,
                    help="ctc error bandwidth: Kp = ω², Kd = 2ω (default 10 rad/s)")
     p.add_argument("--backend", choices=BACKENDS, default="newton-euler",
                    help="dynamics backend (default newton-euler)")
+    p.add_argument("--bodies", choices=BODY_SETS, default=None,
+                   help="the arm's bodies: dvrk (the real mechanism, default) or notes (the notes' 5-link chain)")
+    p.add_argument("--params", metavar="FILE", default=None,
+                   help="parameter file (TOML/JSON, dvrk_model.params): geometry, bodies, inertials, friction, "
+                        "limits, g0")
     p.add_argument("--no-gravity", action="store_true", help="g0 = 0")
     p.add_argument("--g0", type=finite_float, nargs=3, default=None, metavar=("GX", "GY", "GZ"),
-                   help="gravity in frame 0 [m/s²] (default -9.81 0 0)")
+                   help=f"gravity in frame 0 [m/s²] (default: the parameter file's, else {fmt(DEFAULT_G0)})")
     p.add_argument("--method", choices=METHODS, default="DOP853", help="solve_ivp method (default DOP853)")
     p.add_argument("--rtol", type=positive_float, default=1e-10, help="relative tolerance (default 1e-10)")
     p.add_argument("--atol", type=positive_float, default=1e-12, help="absolute tolerance (default 1e-12)")
@@ -828,6 +1233,20 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _plant(args: argparse.Namespace) -> PSM:
+    """The simulated arm from ``--params``, ``--bodies``, ``--g0``, ``--no-gravity``."""
+    if args.params is not None:
+        from .params import load_params
+
+        arm = load_params(args.params)
+    else:
+        arm = PSM(bodies=args.bodies or "dvrk")
+    if args.no_gravity or args.g0 is not None:
+        g0 = (0.0, 0.0, 0.0) if args.no_gravity else args.g0
+        arm = PSM(arm.geometry, arm.links, g0, arm.limits, bodies=arm.body_set, actuation=arm.actuation)
+    return arm
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point; exit 0 on a completed run, 2 on bad arguments, 1 if the solver failed."""
     parser = _parser()
@@ -836,10 +1255,13 @@ def main(argv: list[str] | None = None) -> int:
         args.rtol, args.atol = 1e-12, 1e-14
     if args.no_gravity and args.g0 is not None:
         parser.error("--no-gravity and --g0 exclude each other")
+    if args.params is not None and args.bodies is not None:
+        parser.error("--params and --bodies exclude each other (the file has a bodies key)")
     try:
-        g0 = (0.0, 0.0, 0.0) if args.no_gravity else (args.g0 if args.g0 is not None else (-9.81, 0.0, 0.0))
-        psm = PSM(g0=g0)
-        controller = _build_controller(args, dynamics_backend(psm, args.backend))   # a perfect model
+        psm = _plant(args)
+        # the controllers get a perfect model: the plant in the same backend (MuJoCo: the package's own)
+        model = psm if args.backend == "mujoco" else dynamics_backend(psm, args.backend)
+        controller = _build_controller(args, model)
         result = simulate(psm, controller, args.qbar0, args.qbar_d0, args.duration, backend=args.backend,
                           method=args.method, rtol=args.rtol, atol=args.atol, sample_rate=args.sample_rate,
                           progress=False if args.quiet else None)

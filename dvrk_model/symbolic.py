@@ -1,24 +1,33 @@
-"""Symbolic equations of motion of the reduced PSM, derived from the package's own Newton–Euler.
+"""Symbolic equations of motion of the PSM's tree of bodies, derived from the package's own Newton–Euler.
 
-Source: SPEC.md §3–§5 (DH table, constraints, home offsets), §7 (Newton–Euler),
-§8 (partition and reduction) and §9 (the notes' implementation section). SymPy
-is imported here and in no core module.
+Source: SPEC.md §7 (Newton–Euler), §8 (partition and reduction), §9 (the notes'
+implementation section), §12 (the tree) and §13 (the linear parameters). The arm is
+read from its one definition, :func:`dvrk_model.model.psm_bodies`, called with SymPy
+symbols for the geometry: nothing here writes down a DH row, a coupling or the arm's
+size. SymPy is imported here and in no core module.
 
-What is derived, in home coordinates q̄ (SPEC §5)
-------------------------------------------------
+What is derived, in home coordinates q̄ (SPEC §5), for a body set (``"dvrk"``: the
+real mechanism's tree, default; ``"notes"``: the notes' chain)
+----------------------------------------------------------------------------------
 ``τ̄(q̄, q̄̇, q̄̈) = Aᵀ τ(A q̄ + c, A q̄̇, A q̄̈)``  :func:`dvrk_model.newton_euler.rnea` run on
-                                            numpy object arrays of SymPy symbols;
+                                            numpy object arrays of SymPy symbols, the DH
+                                            table built from the bodies (q_k = A_k q̄ + c_k
+                                            added to θ_k or d_k);
 ``B̄ = ∂τ̄/∂q̄̈``                            exact derivatives (column j is ∂τ̄/∂q̄̈_j);
 ``ḡ = τ̄(q̄, 0, 0)``                         gravity on;
 ``h̄ = C̄ q̄̇ = τ̄(q̄, q̄̇, 0)``                 gravity off (the velocity term);
-``C̄_ij = Σ_k ½(∂b̄_ij/∂q̄_k + ∂b̄_ik/∂q̄_j − ∂b̄_jk/∂q̄_i) q̄̇_k``   Christoffel, exact derivatives.
+``C̄_ij = Σ_k ½(∂b̄_ij/∂q̄_k + ∂b̄_ik/∂q̄_j − ∂b̄_jk/∂q̄_i) q̄̇_k``   Christoffel, exact derivatives;
+``Ȳ = Aᵀ Y``                               the rigid-body regressor, ``τ̄ = Ȳ π``:
+                                            :func:`dvrk_model.newton_euler.regressor` on symbols.
 
-Parameters stay symbolic (57 of them, in the order :data:`PARAM_NAMES`: the
-geometry ``b, e, σ, γ`` [m, m, rad, rad]; per link i = 1…5 the mass ``m_i``
-[kg], the centre of mass ``r_i = (r_ix, r_iy, r_iz)`` [m] and the six entries
-``I_ixx, I_ixy, I_ixz, I_iyy, I_iyz, I_izz`` [kg·m²] of the inertia about it,
-both in DH frame i; the gravity acceleration ``g0 = (g0x, g0y, g0z)`` [m/s²] in
-frame 0, with p̈_0 = −g0) or are substituted from a :class:`~dvrk_model.PSM`.
+Parameters stay symbolic, in the order of :func:`dvrk_model.codegen.parameter_names`:
+the geometry ``b, e, σ, γ`` [m, m, rad, rad]; the arm's p = 10 n + 12 linear parameters
+in :attr:`dvrk_model.PSM.parameter_names` order (per body the 10 standard parameters
+about the body frame's origin in its DH frame, SPEC §13 — ``yaw_link.m`` is the symbol
+``yaw_link_m`` —, then per actuated joint ``coulomb, viscous, offset, armature``); the
+gravity acceleration ``g0 = (g0x, g0y, g0z)`` [m/s²] in frame 0 (p̈_0 = −g0). Or they are
+substituted from a :class:`~dvrk_model.PSM` (:func:`parameter_values`). The rigid-body
+equations do not contain the actuation parameters (they sit beside them, SPEC §13).
 
 Two representations
 -------------------
@@ -28,17 +37,19 @@ them, unexpanded, with derivatives taken on the shared expression graph
 feed :mod:`dvrk_model.codegen`, whose ``sympy.cse`` turns them into short code.
 
 *Canonical trigonometric polynomials* (:func:`canonical`): every ``cos``/``sin``
-of a sum of the angles ``q̄1, q̄2, σ, γ`` is expanded by the addition formulas
-into a polynomial over ℚ in ``C_a = cos a``, ``S_a = sin a``, the other symbols
-and ``q̄3``, then reduced with ``S_a² = 1 − C_a²``. The result is unique, so an
+of a sum of the angles (the actuated revolute coordinates and ``σ, γ``) is expanded
+by the addition formulas into a polynomial over ℚ in ``C_a = cos a``, ``S_a = sin a``,
+the other symbols, then reduced with ``S_a² = 1 − C_a²``. The result is unique, so an
 identity (``B̄ = B̄ᵀ``, ``Ḃ − 2C̄`` skew, ``C̄ q̄̇ = h̄``) is *proved* by a zero
-polynomial, with fully symbolic parameters, in well under a second. The
-readable closed forms (:func:`closed_forms`) are built on it; simplification
-beyond it (``factor``, ``trigsimp``) runs per coefficient under a time budget.
+polynomial, with fully symbolic parameters. The readable closed forms
+(:func:`closed_forms`) are built on it; simplification beyond it (``factor``,
+``trigsimp``) runs per coefficient under a time budget.
 
->>> eq = derive()
->>> eq.mass_matrix[2, 2]                      # insertion: only link 5 moves along z_4
-m5
+>>> eq = derive("notes")
+>>> eq.mass_matrix[2, 2]                      # insertion: only the shaft moves along z_4
+insertion_m
+>>> derive().mass_matrix[2, 2]                # the real tree: the stage moves opposite to it
+insertion_m + insertion_stage_m
 >>> is_zero(eq.mass_matrix[0, 1] - eq.mass_matrix[1, 0])    # symmetric, proved exactly
 True
 """
@@ -61,101 +72,151 @@ from sympy.polys.rings import PolyElement, ring
 
 from ._cli import OneLineParser, positive_float
 from ._io import atomic_write_text
-from .codegen import PARAM_NAMES, params_of
-from .newton_euler import rnea
+from .codegen import G0_NAMES, GEOMETRY_NAMES, parameter_names, symbol_name
+from .model import ACTUATED, BODY_SETS, N_ACTUATED, Body, psm_bodies
+from .newton_euler import N_BODY_PARAMETERS, regressor, rnea
 
 __all__ = [
-    "PARAM_NAMES", "Symbols", "Equations", "ClosedForms", "make_symbols", "dh_table", "derive",
+    "Symbols", "Equations", "ClosedForms", "make_symbols", "dh_table", "exact", "derive",
     "dag_diff", "canonical", "is_zero", "parameter_values", "closed_forms", "main",
 ]
-
-JOINTS = "RRRRP"
-# q = A q̄ + c (SPEC §5), as exact integers.
-A_MAP = np.array([[1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 1, 0], [0, 0, 1]], dtype=object)
 
 
 # ---- symbols --------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
-class Symbols:
-    """The SymPy symbols of the reduced arm (all real).
+class _SymbolicGeometry:
+    """The four geometry parameters as SymPy symbols (what :func:`psm_bodies` reads)."""
 
-    ``qbar = (q1, q2, q3)`` [rad, rad, m], ``qbar_d = (qd1, qd2, qd3)``,
-    ``qbar_dd = (qdd1, qdd2, qdd3)``; ``params`` the 57 parameters in the order
-    :data:`PARAM_NAMES`. The properties give them arranged as the Newton–Euler
-    arguments: ``m (5,)``, ``r_com (5, 3)``, ``I_com (5, 3, 3)`` (symmetric),
-    ``g0 (3,)``, all numpy object arrays.
+    b: sp.Symbol
+    e: sp.Symbol
+    sigma: sp.Symbol
+    gamma: sp.Symbol
+
+
+@dataclass(frozen=True)
+class Symbols:
+    """The SymPy symbols (all real) of one body set, and its bodies with symbolic geometry.
+
+    ``bodies``: :func:`dvrk_model.model.psm_bodies` of the symbolic geometry (rows are
+    SymPy expressions with exact π). ``qbar = (q1, …)`` [rad, rad, m], ``qbar_d = (qd1, …)``,
+    ``qbar_dd = (qdd1, …)``: one per actuated joint. ``params``: every parameter, named
+    ``names`` (:func:`dvrk_model.codegen.parameter_names`; a symbol's name is the parameter's
+    with ``.`` replaced by ``_``). Arranged as the Newton–Euler arguments: :attr:`pi` (n, 10),
+    :attr:`g0` (3,), both numpy object arrays.
     """
 
+    body_set: str
+    bodies: tuple[Body, ...]
+    names: tuple[str, ...]
     qbar: tuple[sp.Symbol, ...]
     qbar_d: tuple[sp.Symbol, ...]
     qbar_dd: tuple[sp.Symbol, ...]
     params: tuple[sp.Symbol, ...]
 
     def __getitem__(self, name: str) -> sp.Symbol:
-        """The parameter symbol called ``name`` (one of :data:`PARAM_NAMES`)."""
-        return self.params[PARAM_NAMES.index(name)]
+        """The parameter symbol called ``name`` (one of :attr:`names`, e.g. ``"yaw_link.m"``, ``"b"``)."""
+        try:
+            return self.params[self.names.index(name)]
+        except ValueError:
+            raise KeyError(f"no parameter {name!r} in body set {self.body_set!r}") from None
 
     @property
-    def geometry(self) -> tuple[sp.Symbol, sp.Symbol, sp.Symbol, sp.Symbol]:
+    def n(self) -> int:
+        """Number of bodies."""
+        return len(self.bodies)
+
+    @property
+    def joints(self) -> str:
+        return "".join(b.joint for b in self.bodies)
+
+    @property
+    def parents(self) -> tuple[int, ...]:
+        return tuple(b.parent for b in self.bodies)
+
+    @property
+    def A(self) -> np.ndarray:
+        """The n×N_ACTUATED coupling matrix of ``q = A q̄ + c``, exact integers (object array)."""
+        return np.array([[int(c) for c in b.coupling] for b in self.bodies], dtype=object).reshape(self.n, N_ACTUATED)
+
+    @property
+    def geometry(self) -> tuple[sp.Symbol, ...]:
         """``(b, e, σ, γ)``."""
-        return self["b"], self["e"], self["sigma"], self["gamma"]
+        return tuple(self[k] for k in GEOMETRY_NAMES)
 
     @property
-    def m(self) -> np.ndarray:
-        return np.array([self[f"m{i}"] for i in range(1, 6)], dtype=object)
+    def linear(self) -> tuple[sp.Symbol, ...]:
+        """The p linear parameters, :attr:`dvrk_model.PSM.parameter_names` order."""
+        return self.params[len(GEOMETRY_NAMES):len(self.params) - len(G0_NAMES)]
 
     @property
-    def r_com(self) -> np.ndarray:
-        return np.array([[self[f"r{i}{a}"] for a in "xyz"] for i in range(1, 6)], dtype=object)
+    def pi(self) -> np.ndarray:
+        """The bodies' standard parameters (n, 10) (SPEC §13), object array."""
+        return np.array(self.linear[:N_BODY_PARAMETERS * self.n], dtype=object).reshape(self.n, N_BODY_PARAMETERS)
 
-    @property
-    def I_com(self) -> np.ndarray:
-        out = np.empty((5, 3, 3), dtype=object)
-        for i in range(1, 6):
-            xx, xy, xz, yy, yz, zz = (self[f"I{i}{k}"] for k in ("xx", "xy", "xz", "yy", "yz", "zz"))
-            out[i - 1] = [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]
-        return out
+    def actuation(self, term: str) -> tuple[sp.Symbol, ...]:
+        """The symbols ``joint.term`` of every actuated joint (term: coulomb, viscous, offset, armature)."""
+        return tuple(self[f"{j}.{term}"] for j in ACTUATED)
 
     @property
     def g0(self) -> np.ndarray:
-        return np.array([self["g0x"], self["g0y"], self["g0z"]], dtype=object)
+        return np.array([self[k] for k in G0_NAMES], dtype=object)
 
     @property
     def angles(self) -> tuple[sp.Symbol, ...]:
-        """The symbols that occur inside cos/sin: ``q1, q2, σ, γ``."""
-        return self.qbar[0], self.qbar[1], self["sigma"], self["gamma"]
+        """The symbols that occur inside cos/sin of the dynamics: those of the DH angles θ, α and those
+        inside cos/sin of the lengths d, a (state angles first)."""
+        inside: set[sp.Symbol] = set()
+        tab = dh_table(self)
+        for ex in tab[:, 1::2].ravel():
+            inside |= ex.free_symbols
+        for ex in tab[:, 0::2].ravel():
+            for f in ex.atoms(sp.cos, sp.sin):
+                inside |= f.free_symbols
+        order = (*self.qbar, *self.geometry)
+        return tuple(x for x in order if x in inside)
 
 
-@functools.lru_cache(maxsize=1)
-def make_symbols() -> Symbols:
-    """The (cached, immutable) symbols of the reduced arm."""
-    def real(names: Iterable[str]) -> tuple[sp.Symbol, ...]:
-        return tuple(sp.Symbol(n, real=True) for n in names)
-    return Symbols(real(("q1", "q2", "q3")), real(("qd1", "qd2", "qd3")), real(("qdd1", "qdd2", "qdd3")),
-                   real(PARAM_NAMES))
+def make_symbols(bodies: str = "dvrk") -> Symbols:
+    """The symbols of a body set (``"dvrk"`` or ``"notes"``), its bodies read from :func:`psm_bodies`.
 
-
-def dh_table(qbar: Sequence[Any], b: Any, e: Any, sigma: Any, gamma: Any) -> np.ndarray:
-    """The DH table (5, 4) of ``(d, θ, a, α)`` at q̄, built from SPEC §3–§5 with exact π.
-
-    Rows: ``(−e cos σ, q̄1 + π, e sin σ, π/2)``, ``(0, q̄2 + π + γ, b, 0)``,
-    ``(0, −q̄2 + σ − γ − π/2, e, 0)``, ``(0, q̄2 − σ, b sin γ, π/2)``,
-    ``(q̄3 + b cos γ, 0, 0, 0)``: the table of §3 with the constraints of §4 and
-    the offsets ``c = (π, π + γ, σ − γ − π/2, −σ, b cos γ)`` of §5 applied.
-    Written independently of :func:`dvrk_model.psm.full_chain` (a test compares them).
-    Entries are SymPy expressions (object array); numbers are accepted too.
+    Equal (and hashable) for equal definitions, so results derived from them can be cached
+    and are re-derived when the definition changes.
     """
-    q1, q2, q3 = (sp.sympify(x) for x in qbar)
-    b, e, sigma, gamma = (sp.sympify(x) for x in (b, e, sigma, gamma))
-    pi = sp.pi
-    return np.array([
-        [-e * sp.cos(sigma), q1 + pi, e * sp.sin(sigma), pi / 2],
-        [0, q2 + pi + gamma, b, 0],
-        [0, -q2 + sigma - gamma - pi / 2, e, 0],
-        [0, q2 - sigma, b * sp.sin(gamma), pi / 2],
-        [q3 + b * sp.cos(gamma), 0, 0, 0],
-    ], dtype=object)
+    if bodies not in BODY_SETS:
+        raise ValueError(f"bodies must be one of {', '.join(map(repr, BODY_SETS))}; got {bodies!r}")
+    names = parameter_names(bodies)
+
+    def real(seq: Iterable[str]) -> tuple[sp.Symbol, ...]:
+        return tuple(sp.Symbol(n, real=True) for n in seq)
+    params = real(symbol_name(n) for n in names)
+    geometry = _SymbolicGeometry(*params[:len(GEOMETRY_NAMES)])
+    k = range(1, N_ACTUATED + 1)
+    return Symbols(bodies, psm_bodies(geometry, bodies), names, real(f"q{i}" for i in k),
+                   real(f"qd{i}" for i in k), real(f"qdd{i}" for i in k), params)
+
+
+def dh_table(s: Symbols) -> np.ndarray:
+    """The DH table (n, 4) of ``(d, θ, a, α)`` at the symbolic q̄, read from the bodies.
+
+    Row k is body k's constant row with its joint variable ``q_k = A_k q̄ + c_k`` (exact
+    integer couplings, SymPy offsets) added to θ (revolute) or d (prismatic) — what
+    :meth:`dvrk_model.PSM.dh_rows` computes numerically.
+    """
+    rows = []
+    for b in s.bodies:
+        qk = sp.Add(*[int(c) * x for c, x in zip(b.coupling, s.qbar)]) + exact(b.offset)
+        d, th = (exact(b.d), exact(b.theta) + qk) if b.joint == "R" else (exact(b.d) + qk, exact(b.theta))
+        rows.append([d, th, exact(b.a), exact(b.alpha)])
+    return np.array(rows, dtype=object).reshape(s.n, 4)
+
+
+def exact(value: Any) -> sp.Expr:
+    """``value`` as a SymPy expression with every float replaced by the rational of its shortest
+    decimal form (``0.0295`` → ``59/2000``: evaluated in float64 it is the same number again)."""
+    ex = sp.sympify(value)
+    floats = ex.atoms(sp.Float)
+    return ex.xreplace({f: sp.Rational(repr(float(f))) for f in floats}) if floats else ex
 
 
 # ---- exact derivatives on the expression graph -----------------------------------------------
@@ -211,12 +272,13 @@ def _diff(expr: sp.Basic, x: sp.Symbol, memo: dict[sp.Basic, sp.Expr]) -> sp.Exp
 
 @dataclass(frozen=True)
 class Equations:
-    """The reduced equations of motion ``B̄(q̄) q̄̈ + C̄(q̄, q̄̇) q̄̇ + ḡ(q̄) = τ̄`` as SymPy trees.
+    """The reduced rigid-body equations ``B̄(q̄) q̄̈ + C̄(q̄, q̄̇) q̄̇ + ḡ(q̄) = τ̄ = Ȳ π`` as SymPy trees.
 
-    ``tau (3,)`` τ̄(q̄, q̄̇, q̄̈) [N·m, N·m, N]; ``mass_matrix (3, 3)`` B̄ = ∂τ̄/∂q̄̈
-    (entry [i, j] = ∂τ̄_i/∂q̄̈_j, not symmetrised by hand); ``gravity (3,)`` ḡ;
-    ``velocity_term (3,)`` h̄ = C̄ q̄̇; ``bias (3,)`` τ̄(q̄, q̄̇, 0) = h̄ + ḡ;
-    ``coriolis (3, 3)`` C̄ from the Christoffel symbols of B̄. Gravity enters as
+    ``tau (m,)`` τ̄(q̄, q̄̇, q̄̈) [N·m, N·m, N] (m = N_ACTUATED); ``mass_matrix (m, m)``
+    B̄ = ∂τ̄/∂q̄̈ (entry [i, j] = ∂τ̄_i/∂q̄̈_j, not symmetrised by hand); ``gravity (m,)`` ḡ;
+    ``velocity_term (m,)`` h̄ = C̄ q̄̇; ``bias (m,)`` τ̄(q̄, q̄̇, 0) = h̄ + ḡ;
+    ``coriolis (m, m)`` C̄ from the Christoffel symbols of B̄; ``regressor (m, 10 n)``
+    Ȳ = ∂τ̄/∂π of the bodies' standard parameters (no π in it). Gravity enters as
     ``g0`` (frame 0, p̈_0 = −g0). ``timings`` [s] of each derivation step.
     """
 
@@ -227,6 +289,7 @@ class Equations:
     velocity_term: sp.Matrix
     bias: sp.Matrix
     coriolis: sp.Matrix
+    regressor: sp.Matrix
     timings: dict[str, float] = field(default_factory=dict, compare=False)
 
     def subs(self, values: dict[sp.Symbol, Any]) -> "Equations":
@@ -237,7 +300,8 @@ class Equations:
         def sub(M: sp.Matrix) -> sp.Matrix:
             return M.applyfunc(lambda x: _subs(x, vals, memo))
         return Equations(self.symbols, sub(self.tau), sub(self.mass_matrix), sub(self.gravity),
-                         sub(self.velocity_term), sub(self.bias), sub(self.coriolis), dict(self.timings))
+                         sub(self.velocity_term), sub(self.bias), sub(self.coriolis), sub(self.regressor),
+                         dict(self.timings))
 
 
 def _subs(expr: sp.Basic, vals: dict[sp.Basic, sp.Basic], memo: dict[sp.Basic, sp.Basic]) -> sp.Basic:
@@ -253,50 +317,71 @@ def _subs(expr: sp.Basic, vals: dict[sp.Basic, sp.Basic], memo: dict[sp.Basic, s
     return r
 
 
-def _reduced_rnea(s: Symbols, qd: Sequence[Any], qdd: Sequence[Any], g0: Any) -> sp.Matrix:
+def _reduced_rnea(s: Symbols, table: np.ndarray, qd: Sequence[Any], qdd: Sequence[Any], g0: Any) -> sp.Matrix:
     """``Aᵀ τ(A q̄ + c, A q̄̇, A q̄̈)`` with the package's Newton–Euler on object arrays."""
-    table = dh_table(s.qbar, *s.geometry)
-    tau = rnea(table, JOINTS, A_MAP.dot(np.array(qd, dtype=object)), A_MAP.dot(np.array(qdd, dtype=object)),
-               s.m, s.r_com, s.I_com, g0)
-    return sp.Matrix(A_MAP.T.dot(tau))
+    A = s.A
+    tau = rnea(table, s.joints, A.dot(np.array(qd, dtype=object)), A.dot(np.array(qdd, dtype=object)),
+               s.pi, g0, s.parents)
+    return sp.Matrix(A.T.dot(tau))
 
 
-@functools.lru_cache(maxsize=1)
-def derive() -> Equations:
-    """Derive the reduced equations with symbolic parameters (cached; ~0.5 s).
+def derive(bodies: str = "dvrk") -> Equations:
+    """Derive the reduced equations of a body set with symbolic parameters (cached per definition).
 
     Steps, each timed in ``Equations.timings``: Newton–Euler for τ̄, ḡ, h̄ and
-    τ̄(q̄, q̄̇, 0); ``B̄ = ∂τ̄/∂q̄̈`` by :func:`dag_diff`; the Christoffel matrix C̄
-    from exact ``∂B̄/∂q̄_k``.
+    τ̄(q̄, q̄̇, 0); the regressor; ``B̄ = ∂τ̄/∂q̄̈`` by :func:`dag_diff`; the Christoffel
+    matrix C̄ from exact ``∂B̄/∂q̄_k``. The cache is keyed by the bodies: a changed
+    definition (:mod:`dvrk_model.model`) is derived afresh.
     """
-    s = make_symbols()
-    zero3, no_g = (0, 0, 0), np.zeros(3, dtype=object)
+    return _derive(make_symbols(bodies))
+
+
+@functools.lru_cache(maxsize=4)
+def _derive(s: Symbols) -> Equations:
+    m = N_ACTUATED
+    zero, no_g = (0,) * m, np.zeros(3, dtype=object)
     times: dict[str, float] = {}
     t = time.perf_counter()
-    tau = _reduced_rnea(s, s.qbar_d, s.qbar_dd, s.g0)
-    grav = _reduced_rnea(s, zero3, zero3, s.g0)
-    vel = _reduced_rnea(s, s.qbar_d, zero3, no_g)
-    bias = _reduced_rnea(s, s.qbar_d, zero3, s.g0)
+    table = dh_table(s)
+    tau = _reduced_rnea(s, table, s.qbar_d, s.qbar_dd, s.g0)
+    grav = _reduced_rnea(s, table, zero, zero, s.g0)
+    vel = _reduced_rnea(s, table, s.qbar_d, zero, no_g)
+    bias = _reduced_rnea(s, table, s.qbar_d, zero, s.g0)
     times["newton_euler"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    memos: list[dict[sp.Basic, sp.Expr]] = [{} for _ in range(3)]
-    B = sp.Matrix(3, 3, lambda i, j: _diff(tau[i], s.qbar_dd[j], memos[j]))
+    A = s.A
+    Y = regressor(table, s.joints, A.dot(np.array(s.qbar_d, dtype=object)),
+                  A.dot(np.array(s.qbar_dd, dtype=object)), s.g0, s.parents)
+    Yb = sp.Matrix(A.T.dot(Y))
+    times["regressor"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    memos: list[dict[sp.Basic, sp.Expr]] = [{} for _ in range(m)]
+    B = sp.Matrix(m, m, lambda i, j: _diff(tau[i], s.qbar_dd[j], memos[j]))
     times["mass_matrix"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    qm: list[dict[sp.Basic, sp.Expr]] = [{} for _ in range(3)]
-    dB = [B.applyfunc(lambda x, k=k: _diff(x, s.qbar[k], qm[k])) for k in range(3)]   # dB[k] = ∂B̄/∂q̄_k
+    qm: list[dict[sp.Basic, sp.Expr]] = [{} for _ in range(m)]
+    dB = [B.applyfunc(lambda x, k=k: _diff(x, s.qbar[k], qm[k])) for k in range(m)]   # dB[k] = ∂B̄/∂q̄_k
     half = sp.Rational(1, 2)
-    C = sp.Matrix(3, 3, lambda i, j: sp.Add(*[
-        half * (dB[k][i, j] + dB[j][i, k] - dB[i][j, k]) * s.qbar_d[k] for k in range(3)]))
+    C = sp.Matrix(m, m, lambda i, j: sp.Add(*[
+        half * (dB[k][i, j] + dB[j][i, k] - dB[i][j, k]) * s.qbar_d[k] for k in range(m)]))
     times["coriolis"] = time.perf_counter() - t
-    return Equations(s, tau, B, grav, vel, bias, C, times)
+    return Equations(s, tau, B, grav, vel, bias, C, Yb, times)
 
 
 def parameter_values(psm: Any) -> dict[sp.Symbol, float]:
-    """``{symbol: value}`` of the 57 parameters of a :class:`dvrk_model.PSM` (SI units)."""
-    return dict(zip(make_symbols().params, params_of(psm).tolist()))
+    """``{symbol: value}`` of every parameter of a :class:`dvrk_model.PSM` (SI units), for its body set."""
+    from .psm import PSM
+    if not isinstance(psm, PSM):
+        raise ValueError(f"psm must be a dvrk_model.PSM; got {type(psm).__name__}")
+    if psm.body_set not in BODY_SETS:
+        raise ValueError(f"parameter_values: the arm's bodies must be one of {BODY_SETS}; got a custom tree")
+    s = make_symbols(psm.body_set)
+    g = psm.geometry
+    values = [g.b, g.e, g.sigma, g.gamma, *psm.parameters.tolist(), *psm.g0.tolist()]
+    return dict(zip(s.params, (float(v) for v in values)))
 
 
 # ---- canonical trigonometric polynomials ----------------------------------------------------
@@ -400,30 +485,36 @@ class _TrigRing:
         return p.as_expr().xreplace(self.back)
 
 
-@functools.lru_cache(maxsize=1)
-def _trig_ring() -> _TrigRing:
-    return _TrigRing(make_symbols())
+@functools.lru_cache(maxsize=4)
+def _ring_of(s: Symbols) -> _TrigRing:
+    return _TrigRing(s)
 
 
-def canonical(expr: sp.Basic) -> sp.Expr:
-    """The unique expanded form of a trigonometric polynomial of the reduced arm.
+def _trig_ring(bodies: str = "dvrk") -> _TrigRing:
+    return _ring_of(make_symbols(bodies))
 
-    ``cos``/``sin`` of integer combinations of ``q1, q2, σ, γ`` (plus multiples of
-    π/2) are expanded by the addition formulas, ``sin² a`` is replaced by
-    ``1 − cos² a``; two expressions are equal iff their canonical forms are.
-    Symbols other than those of :func:`make_symbols` are not supported.
+
+def canonical(expr: sp.Basic, bodies: str = "dvrk") -> sp.Expr:
+    """The unique expanded form of a trigonometric polynomial of the arm's symbols.
+
+    ``cos``/``sin`` of integer combinations of the angles (:attr:`Symbols.angles`: the
+    revolute actuated coordinates, ``σ``, ``γ``; plus multiples of π/2) are expanded by
+    the addition formulas, ``sin² a`` is replaced by ``1 − cos² a``; two expressions are
+    equal iff their canonical forms are. Symbols other than those of
+    :func:`make_symbols` (``bodies``; the notes' symbols are among the dvrk tree's) are
+    not supported.
 
     >>> s = make_symbols(); q2 = s.qbar[1]
     >>> canonical(sp.sin(q2)**2 + sp.cos(q2 + sp.pi))
     -cos(q2)**2 - cos(q2) + 1
     """
-    tr = _trig_ring()
+    tr = _trig_ring(bodies)
     return tr.to_expr(tr.canonical([expr])[0])
 
 
-def is_zero(expr: sp.Basic) -> bool:
+def is_zero(expr: sp.Basic, bodies: str = "dvrk") -> bool:
     """True iff ``expr`` is identically zero (exact, via the canonical form)."""
-    return _trig_ring().canonical([expr])[0] == 0
+    return _trig_ring(bodies).canonical([expr])[0] == 0
 
 
 # ---- readable closed forms -------------------------------------------------------------------
@@ -482,13 +573,15 @@ class ClosedForms:
     their sums. ``simplified`` says, per entry, whether every budgeted
     simplification finished (else the canonical form was kept for the rest);
     ``timings`` [s]. Symbols: ``q1, q2, q3`` are q̄ (home coordinates),
-    ``qd*`` q̄̇, ``qdd*`` q̄̈; parameters as in :data:`PARAM_NAMES`.
+    ``qd*`` q̄̇, ``qdd*`` q̄̈; parameters as in :attr:`Symbols.names` (``.`` → ``_``).
+    ``bodies``: the body set the forms are of.
     """
 
     terms: dict[str, tuple[sp.Expr, ...]]
     simplified: dict[str, bool]
     timings: dict[str, float]
     digits: int = 6
+    bodies: str = "dvrk"
 
     @property
     def entries(self) -> dict[str, sp.Expr]:
@@ -521,7 +614,7 @@ class ClosedForms:
 
     def latex(self, per_line: int = 3) -> str:
         """LaTeX ``align*``, ``per_line`` terms per line (floats shown with ``digits`` digits)."""
-        names = _latex_names()
+        names = _latex_names(make_symbols(self.bodies))
         blocks = []
         for label, terms in self.terms.items():
             quantity, idx = label.split("[")
@@ -542,23 +635,23 @@ def _label(label: str) -> tuple[str, str]:
     return _QUANTITIES[quantity][0], "[" + ", ".join(str(int(k) + 1) for k in idx.rstrip("]").split(",")) + "]"
 
 
-def _latex_names() -> dict[sp.Symbol, str]:
-    s = make_symbols()
+def _latex_names(s: Symbols) -> dict[sp.Symbol, str]:
     names = {}
-    for k in range(3):
+    for k in range(N_ACTUATED):
         names[s.qbar[k]] = f"\\bar{{q}}_{{{k + 1}}}"
         names[s.qbar_d[k]] = f"\\dot{{\\bar{{q}}}}_{{{k + 1}}}"
         names[s.qbar_dd[k]] = f"\\ddot{{\\bar{{q}}}}_{{{k + 1}}}"
-    for p in s.params:
-        n = p.name
+    for p, n in zip(s.params, s.names):
         if n in ("sigma", "gamma"):
             names[p] = "\\" + n
-        elif n.startswith("g0"):
+        elif n in G0_NAMES:
             names[p] = f"g_{{0{n[2]}}}"
-        elif n[0] in "mr":
-            names[p] = f"{n[0]}_{{{n[1:]}}}"
-        elif n[0] == "I":
-            names[p] = f"I_{{{n[1]},{n[2:]}}}"
+        elif "." in n:                               # body.m, body.mx, ..., joint.coulomb: m^{body}
+            owner, term = n.split(".")
+            base = {"m": "m", "mx": "h_x", "my": "h_y", "mz": "h_z"}.get(term, None)
+            if base is None:
+                base = f"I_{{{term[1:]}}}" if term.startswith("I") else f"f_{{\\mathrm{{{term}}}}}"
+            names[p] = f"{base}^{{\\mathrm{{{owner.replace('_', chr(92) + '_')}}}}}"
     return names
 
 
@@ -574,7 +667,8 @@ def _fourier(angle: sp.Symbol, i: int, j: int) -> tuple[tuple[sp.Expr, sp.Ration
     return tuple(out)
 
 
-def closed_forms(psm: Any = None, *, quantities: Sequence[str] = ("mass_matrix", "gravity", "velocity_term"),
+def closed_forms(psm: Any = None, *, bodies: str | None = None,
+                 quantities: Sequence[str] = ("mass_matrix", "gravity", "velocity_term"),
                  budget: float | None = 2.0, fourier: bool = True, digits: int = 6,
                  progress: bool = False) -> ClosedForms:
     """Readable closed forms of B̄, ḡ, h̄ = C̄ q̄̇ (and C̄ on request), in bounded time.
@@ -592,17 +686,22 @@ def closed_forms(psm: Any = None, *, quantities: Sequence[str] = ("mass_matrix",
       timeout, with ``budget=0``, or off the main thread where no alarm can be
       set, the last finished form is kept; ``budget=None``: no limit).
 
+    ``bodies``: the body set (default: the arm's, or ``"dvrk"`` with ``psm=None``).
     B̄ entries are given for i ≤ j (it is symmetric), C̄ in full. ``progress``
     shows a tqdm bar on stderr. Returns a :class:`ClosedForms`.
     """
     unknown = set(quantities) - set(_QUANTITIES)
     if unknown:
         raise ValueError(f"quantities must be among {sorted(_QUANTITIES)}; got {sorted(unknown)}")
+    if bodies is None:
+        bodies = "dvrk" if psm is None else psm.body_set
+    if psm is not None and psm.body_set != bodies:
+        raise ValueError(f"bodies must be the arm's body set {psm.body_set!r}; got {bodies!r}")
     t0 = time.perf_counter()
-    eq = derive()
+    eq = derive(bodies)
     t_derive = time.perf_counter() - t0
-    tr = _trig_ring()
-    s = make_symbols()
+    s = eq.symbols
+    tr = _ring_of(s)
     labels, exprs = [], []
     for qn in quantities:
         M = getattr(eq, qn)
@@ -617,11 +716,11 @@ def closed_forms(psm: Any = None, *, quantities: Sequence[str] = ("mass_matrix",
     t_canon = time.perf_counter() - t
 
     values = None if psm is None else _gen_values(tr, psm)
-    trig_state = (s.qbar[0], s.qbar[1])
+    trig_state = tuple(a for a in s.angles if a in s.qbar)
     state_gens = set()
     for a in trig_state:
         state_gens |= {tr.gens.index(tr.cs[a][0]), tr.gens.index(tr.cs[a][1])}
-    poly_vars = (s.qbar[2], *s.qbar_d, *s.qbar_dd)
+    poly_vars = (*(x for x in s.qbar if x not in trig_state), *s.qbar_d, *s.qbar_dd)
     for x in poly_vars:
         state_gens.add(tr.gens.index(x))
     t = time.perf_counter()
@@ -661,7 +760,7 @@ def closed_forms(psm: Any = None, *, quantities: Sequence[str] = ("mass_matrix",
     t_simp = time.perf_counter() - t
     timings = {"derive (cached after the first call)": t_derive, "canonical forms": t_canon,
                ("evaluate coefficients" if values is not None else "simplify coefficients"): t_simp}
-    return ClosedForms(entries, done, timings, digits)
+    return ClosedForms(entries, done, timings, digits, bodies)
 
 
 def _gen_values(tr: _TrigRing, psm: Any) -> dict[int, float]:
@@ -707,7 +806,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = OneLineParser(prog="python -m dvrk_model.symbolic", description=(
         "Derive the reduced PSM's equations of motion from the package's Newton–Euler and print "
         "readable closed forms (default parameters substituted unless --symbolic)."))
-    ap.add_argument("--symbolic", action="store_true", help="keep the 57 parameters symbolic")
+    ap.add_argument("--bodies", choices=BODY_SETS, default="dvrk",
+                    help="the real mechanism's tree (dvrk, default) or the notes' chain (notes)")
+    ap.add_argument("--symbolic", action="store_true", help="keep the parameters symbolic")
     ap.add_argument("--quantities", default="mass_matrix,gravity,velocity_term",
                     help="comma-separated subset of mass_matrix,gravity,velocity_term,coriolis")
     ap.add_argument("--latex", action="store_true", help="LaTeX instead of Unicode pretty printing")
@@ -733,7 +834,8 @@ def main(argv: list[str] | None = None) -> int:
             return 2
     from .psm import PSM
     t = time.perf_counter()
-    forms = closed_forms(None if args.symbolic else PSM(), quantities=quantities, budget=args.budget,
+    forms = closed_forms(None if args.symbolic else PSM(bodies=args.bodies, backend="newton-euler"),
+                         bodies=args.bodies, quantities=quantities, budget=args.budget,
                          fourier=not args.power, digits=args.digits,
                          progress=not args.quiet and sys.stderr.isatty())
     total = time.perf_counter() - t
@@ -747,7 +849,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         print(text)
     if not args.quiet:
-        eq = derive()
+        eq = derive(args.bodies)
         for k, v in {**{f"derive: {k}": v for k, v in eq.timings.items()}, **forms.timings,
                      "total": total}.items():
             print(f"{k:>40s}: {v:8.3f} s", file=sys.stderr)

@@ -2,31 +2,39 @@
 
 Usage::
 
-    python scripts/bench_dynamics.py                 # N = 1, 100, 10 000, 100 000 (about a minute)
+    python scripts/bench_dynamics.py                 # N = 1, 100, 10 000, 100 000 (a minute or two)
     python scripts/bench_dynamics.py --quick         # N = 1, 100, 1 000, fewer repeats (seconds)
     python scripts/bench_dynamics.py --json out.json # also write every number as JSON
 
 What is timed, on the same random states (q̄ within the joint limits, q̄̇ and q̄̈ uniform
-in [−1, 1]), in µs per state:
+in [−1, 1]), in µs per state. Pinocchio reads the URDF of the same arm,
+``dvrk_model.urdf.urdf_string(PSM())`` built at run time (or ``--urdf PATH``), through
+:class:`dvrk_model._pin.Readings` (the dVRK's joint signs and base frame; the states are
+mapped to Pinocchio's configurations beforehand, outside the timed loops):
 
 - ``pin.rnea`` and ``pin.crba`` (``Convention.WORLD``: the pin 4.1.0 mimic workaround
-  of SPEC §10; LOCAL is wrong after the first call on a reused ``Data``) called in a
-  Python loop on the mimic model of ``urdf/psm.urdf`` (nq = 3);
+  of SPEC §10) called in a Python loop on the mimic reading (nq = 3);
 - ``pin.rneaInParallel`` on a ``pin.ModelPool`` (1 thread and all cores; it is right on
   mimic joints), and ``pin.abaInParallel``, which crashes the process on mimic joints in
   pin 4.1.0 (run in a subprocess: reported, not timed). Pinocchio 4.1 has no parallel
-  ``crba`` in Python;
-- the hand-written Newton–Euler (``PSM(backend="newton-euler")``) one state per call
-  in a Python loop, and once on the whole batch;
-- the default path (``PSM()``: the generated closed forms when present) one state
-  per call, and once on the whole batch.
+  ``crba`` and no parallel regressor in Python;
+- ``pin.computeJointTorqueRegressor`` in a Python loop on the n-joint reading without mimic
+  (it refuses mimic joints), the regressor of the same bodies;
+- the hand-written Newton–Euler (``PSM(backend="newton-euler")``) one state per call in a
+  Python loop, and once on the whole batch;
+- the default path ``PSM()``: the generated code, in the compiled extension when it is built
+  (``[compiled]``; else ``[numpy]``), one state per call and once on the whole batch; the
+  compiled single-state kernel without PSM's input validation (what a fast path in ``PSM``
+  costs); the numpy path of the generated code on a batch; the compiled batch on one thread.
 
 Python loops over many states are timed on a subset (at most ``--loop-cap`` states,
 a twentieth of it for the slow hand-written loop) and reported per state: a loop's cost
 is linear in its length. Those rows are marked ``*``. A "batched" row at N = 1 is one
 call on a (1, 3) array. Every time is the best of several repeats. Absolute times depend on the
-machine and its load; the ratios are what to compare. The script also times
-``import dvrk_model`` and ``python -m dvrk_model.check`` in fresh subprocesses.
+machine and its load; the ratios are what to compare. The report also states the arithmetic
+per state (floating-point operations counted in the generated code, ``psm_dynamics.OPS``) and
+the rate achieved against this CPU's peak, and times ``import dvrk_model`` and
+``python -m dvrk_model.check`` in fresh subprocesses.
 """
 
 from __future__ import annotations
@@ -35,6 +43,7 @@ import importlib.util
 import json
 import os
 import platform
+import re
 import subprocess
 import sys
 import time
@@ -48,9 +57,9 @@ import numpy as np
 from dvrk_model._cli import OneLineParser, nonneg_int
 
 ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_URDF = ROOT / "urdf" / "psm.urdf"
 FULL_SIZES = (1, 100, 10_000, 100_000)
 QUICK_SIZES = (1, 100, 1_000)
+TARGET_N = 10_000
 
 
 @dataclass
@@ -77,6 +86,7 @@ class Report:
     notes: list[str] = field(default_factory=list)
     subprocess: dict[str, Any] = field(default_factory=dict)
     targets: list[dict[str, Any]] = field(default_factory=list)
+    ops: list[dict[str, Any]] = field(default_factory=list)
 
 
 # ---- timing ---------------------------------------------------------------------------------------
@@ -165,34 +175,59 @@ def time_subprocess(args: list[str], repeat: int) -> dict[str, Any]:
     return {"seconds": best, "exit_code": rc, "last_line": tail[0] if tail else ""}
 
 
+def cpu_peak(info: dict[str, Any]) -> dict[str, Any]:
+    """This CPU's peak double-precision rate: clock × cores × flops per cycle, for scalar code without
+    FMA (2 floating-point ports: 2 per cycle, what the generated C compiles to by default), with scalar FMA
+    (4) and for the widest vector FMA the CPU reports (AVX-512: 32, AVX2: 16)."""
+    mhz, flags = None, set()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as fh:
+            text = fh.read()
+        m = re.search(r"cpu MHz\s*:\s*([\d.]+)", text)
+        mhz = float(m.group(1)) if m else None
+        f = re.search(r"^flags\s*:\s*(.*)$", text, re.M)
+        flags = set(f.group(1).split()) if f else set()
+    except OSError:
+        pass
+    cores = info.get("cores") or 1
+    vector = 32 if "avx512f" in flags else (16 if "avx2" in flags and "fma" in flags else 4)
+    if mhz is None:
+        return {"note": "clock unknown (no /proc/cpuinfo): peak not computed", "cores": cores}
+    ghz = mhz / 1000
+    return {"GHz": ghz, "cores": cores, "scalar_gflops_per_core": 2 * ghz, "scalar_fma_gflops_per_core": 4 * ghz,
+            "vector_gflops_per_core": vector * ghz, "vector_flops_per_cycle": vector}
+
+
 # ---- models and states ----------------------------------------------------------------------------
-def pinocchio_models(urdf: Path | None, arm: Any, notes: list[str]) -> tuple[Any, Any] | None:
-    """The mimic model (nq = 3) of the URDF and its Data, or None (with a note) if unavailable."""
+def pinocchio_readings(urdf: Path | None, arm: Any, notes: list[str]) -> Any | None:
+    """Both Pinocchio readings of the arm's URDF (:class:`dvrk_model._pin.Readings`), or None (with a note)."""
     try:
         import pinocchio  # noqa: F401
 
-        from dvrk_model._pin import build_models
+        from dvrk_model._pin import Readings
     except ImportError as exc:
         notes.append(f"Pinocchio rows skipped: {exc}")
         return None
-    if urdf is not None and urdf.is_file():
-        xml, source = urdf.read_text(encoding="utf-8"), str(urdf.relative_to(ROOT) if urdf.is_relative_to(ROOT) else urdf)
+    if urdf is not None:
+        xml, source = urdf.read_text(encoding="utf-8"), str(urdf)
     else:
-        try:
-            from dvrk_model.urdf import urdf_string
-        except ImportError:
-            notes.append(f"Pinocchio rows skipped: {urdf} missing and dvrk_model.urdf not available")
-            return None
-        xml, source = urdf_string(arm), "dvrk_model.urdf.urdf_string(PSM()) (urdf/psm.urdf missing)"
-    model, _ = build_models(xml, arm.g0)
-    notes.append(f"Pinocchio model: {source}, read with mimic=True (nq = {model.nq}), gravity g0 = {arm.g0.tolist()}")
-    return model, model.createData()
+        from dvrk_model.urdf import urdf_string
+
+        xml, source = urdf_string(arm), "dvrk_model.urdf.urdf_string(PSM()) at run time"
+    readings = Readings(arm, xml)
+    notes.append(f"Pinocchio model: {source}; mimic reading nq = {readings.mimic.nq} "
+                 f"({readings.mimic.njoints - 1} joints), tree reading nq = {readings.tree.nq}; gravity = the arm's g0")
+    return readings
 
 
 def random_states(arm: Any, n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     rng = np.random.default_rng(seed)
     q = rng.uniform(arm.limits.lower, arm.limits.upper, (n, 3))
     return np.ascontiguousarray(q), rng.uniform(-1, 1, (n, 3)), rng.uniform(-1, 1, (n, 3))
+
+
+def _tag(arm: Any) -> str:
+    return "compiled" if getattr(arm._ev, "compiled", False) else ("numpy" if arm.backend == "generated" else arm.backend)
 
 
 # ---- the benchmark --------------------------------------------------------------------------------
@@ -203,65 +238,105 @@ def run(sizes: tuple[int, ...], *, seed: int, urdf: Path | None, loop_cap: int, 
     report = Report(machine=machine_info())
     ref = PSM(backend="newton-euler")
     default = PSM()
-    report.notes.append(f"PSM() uses backend {default.backend!r}")
-    pin_md = pinocchio_models(urdf, default, report.notes)
+    tag = _tag(default)
+    report.notes.append(f"PSM() uses backend {default.backend!r} ({tag})")
+    pin_r = pinocchio_readings(urdf, ref, report.notes)
     kw = {"min_time": min_time, "repeat": repeat}
+    numpy_path = ext = None
+    if default.backend == "generated":
+        from dvrk_model.codegen import GeneratedDynamics, compiled_status
+
+        numpy_path = GeneratedDynamics(default, compiled=False) if tag == "compiled" else None
+        ext = compiled_status()[0] if tag == "compiled" else None
+    cores = os.cpu_count() or 1
 
     try:
         from tqdm import tqdm
     except ImportError:                                      # progress is a nicety
         tqdm = None
-    steps = list(sizes)
-    bar = (tqdm(total=len(steps), desc="bench", file=sys.stderr, disable=quiet or not sys.stderr.isatty())
+    bar = (tqdm(total=len(sizes), desc="bench", file=sys.stderr, disable=quiet or not sys.stderr.isatty())
            if tqdm else None)
 
     max_states = max(sizes)
     Q, V, Acc = random_states(default, max_states, seed)
+    pin_states = None
+    if pin_r is not None:
+        k = max_states
+        PQ = np.array([pin_r.mimic_q(x) for x in Q[:k]])
+        PV, PA = (np.array([pin_r.mimic_v(x) for x in X[:k]]) for X in (V, Acc))
+        kt = min(max_states, loop_cap)
+        TQ = np.array([pin_r.tree_q(x) for x in Q[:kt]])
+        TV, TA = (np.array([pin_r.tree_v(x) for x in X[:kt]]) for X in (V, Acc))
+        pin_states = (PQ, PV, PA, TQ, TV, TA)
     for n in sizes:
         q, v, a = Q[:n], V[:n], Acc[:n]
         add = report.rows.append
-        if pin_md is not None:
+        if pin_states is not None:
             import pinocchio as pin
 
-            model, data = pin_md
-            rows = [(model, data, q[i], v[i], a[i]) for i in range(min(n, loop_cap))]
-            us, k = time_loop(pin.rnea, rows, n, loop_cap, **kw)
+            PQ, PV, PA, TQ, TV, TA = pin_states
+            model, data = pin_r.mimic, pin_r.mimic_data
+            m = min(n, loop_cap)
+            us, k = time_loop(pin.rnea, [(model, data, PQ[i], PV[i], PA[i]) for i in range(m)], n, loop_cap, **kw)
             add(Row("pin.rnea, Python loop", "rnea", n, us, k))
             world = pin.Convention.WORLD
-            rows = [(model, data, q[i], world) for i in range(min(n, loop_cap))]
-            us, k = time_loop(pin.crba, rows, n, loop_cap, **kw)
+            us, k = time_loop(pin.crba, [(model, data, PQ[i], world) for i in range(m)], n, loop_cap, **kw)
             add(Row("pin.crba (WORLD), Python loop", "mass_matrix", n, us, k))
-            for threads in sorted({1, os.cpu_count() or 1}):
-                add(parallel_rnea(pin, model, q, v, a, n, threads, **kw))
+            for threads in sorted({1, cores}):
+                add(parallel_rnea(pin, model, PQ[:n], PV[:n], PA[:n], n, threads, **kw))
+            tree, tdata = pin_r.tree, pin_r.tree_data
+            us, k = time_loop(pin.computeJointTorqueRegressor, [(tree, tdata, TQ[i], TV[i], TA[i]) for i in range(m)],
+                              n, loop_cap, **kw)
+            add(Row("pin.computeJointTorqueRegressor, Python loop", "regressor", n, us, k))
         states = [(q[i], v[i], a[i]) for i in range(min(n, loop_cap))]
         us, k = time_loop(ref.rnea, states, n, ne_loop_cap, **kw)
         add(Row("hand-written NE PSM.rnea, Python loop", "rnea", n, us, k))
         us, k = time_loop(ref.mass_matrix, [s[:1] for s in states], n, ne_loop_cap, **kw)
         add(Row("hand-written NE PSM.mass_matrix, Python loop", "mass_matrix", n, us, k))
-        us, k = time_batch(lambda q=q, v=v, a=a: ref.rnea(q, v, a), n, **kw)
-        add(Row("hand-written NE PSM.rnea, batched", "rnea", n, us, k))
-        us, k = time_batch(lambda q=q: ref.mass_matrix(q), n, **kw)
-        add(Row("hand-written NE PSM.mass_matrix, batched", "mass_matrix", n, us, k))
+        for fname, args in (("rnea", (q, v, a)), ("mass_matrix", (q,)), ("regressor", (q, v, a))):
+            fn = getattr(ref, fname)
+            us, k = time_batch(lambda fn=fn, args=args: fn(*args), n, **kw)
+            add(Row(f"hand-written NE PSM.{fname}, batched", fname, n, us, k))
         if default.backend != ref.backend:
-            tag = f"PSM() [{default.backend}]"
-            us, k = time_loop(default.rnea, states, n, loop_cap, **kw)
-            add(Row(f"{tag}.rnea, Python loop", "rnea", n, us, k))
-            us, k = time_loop(default.mass_matrix, [s[:1] for s in states], n, loop_cap, **kw)
-            add(Row(f"{tag}.mass_matrix, Python loop", "mass_matrix", n, us, k))
-            for fname, args in (("rnea", (q, v, a)), ("mass_matrix", (q,)), ("gravity", (q,)),
-                                ("coriolis", (q, v)), ("forward_dynamics", (q, v, a))):
+            name = f"PSM() [{tag}]"
+            for fname, sel in (("rnea", slice(None)), ("mass_matrix", slice(0, 1)), ("regressor", slice(None))):
+                us, k = time_loop(getattr(default, fname), [s[sel] for s in states], n, loop_cap, **kw)
+                add(Row(f"{name}.{fname}, Python loop", fname, n, us, k))
+            if ext is not None:
+                one = default._ev.single
+                us, k = time_loop(one.rnea, states, n, loop_cap, **kw)
+                add(Row("compiled single-state kernel .rnea (no PSM validation), Python loop", "rnea", n, us, k))
+            batched = (("rnea", (q, v, a)), ("mass_matrix", (q,)), ("regressor", (q, v, a)), ("gravity", (q,)),
+                       ("coriolis", (q, v)), ("actuator_forces", (q, v, a)), ("forward_dynamics", (q, v, a)))
+            for fname, args in batched:
                 fn = getattr(default, fname)
                 us, k = time_batch(lambda fn=fn, args=args: fn(*args), n, **kw)
-                add(Row(f"{tag}.{fname}, batched", fname, n, us, k))
+                add(Row(f"{name}.{fname}, batched", fname, n, us, k))
+            if ext is not None and cores > 1:
+                old = ext.get_num_threads()
+                ext.set_num_threads(1)
+                try:
+                    for fname, args in batched[:3]:
+                        fn = getattr(default, fname)
+                        us, k = time_batch(lambda fn=fn, args=args: fn(*args), n, **kw)
+                        add(Row(f"{name}.{fname}, batched, 1 thread", fname, n, us, k))
+                finally:
+                    ext.set_num_threads(old)
+            if numpy_path is not None:
+                for fname, args in batched[:3]:
+                    fn = getattr(numpy_path, fname)
+                    us, k = time_batch(lambda fn=fn, args=args: fn(*args), n, **kw)
+                    add(Row(f"generated numpy path .{fname}, batched", fname, n, us, k))
         if bar:
             bar.update(1)
     if bar:
         bar.close()
 
-    report.agreement = agreement(pin_md, ref, default, Q[:min(max_states, 200)], V, Acc)
-    if pin_md is not None:
+    report.agreement = agreement(pin_r, ref, default, Q[:min(max_states, 200)], V, Acc)
+    if pin_r is not None:
         report.notes.append(aba_parallel_note(urdf))
     report.targets = targets(report.rows)
+    report.ops = ops_rows(report.rows, report.machine, cores, ext)
     return report
 
 
@@ -298,7 +373,7 @@ print("pin.abaInParallel runs")
 
 def aba_parallel_note(urdf: Path | None) -> str:
     """What ``pin.aba`` / ``pin.abaInParallel`` do on the mimic model, run in a subprocess (it may crash)."""
-    path = str(urdf) if urdf is not None and urdf.is_file() else ""
+    path = str(urdf) if urdf is not None else ""
     proc = subprocess.run([sys.executable, "-c", _ABA_PARALLEL.format(path=path)], capture_output=True, text=True,
                           cwd=ROOT, timeout=120, check=False)
     out = proc.stdout.strip()
@@ -309,22 +384,26 @@ def aba_parallel_note(urdf: Path | None) -> str:
     return out
 
 
-def agreement(pin_md: Any, ref: Any, default: Any, q: np.ndarray, V: np.ndarray, Acc: np.ndarray) -> dict[str, float]:
+def agreement(pin_r: Any, ref: Any, default: Any, q: np.ndarray, V: np.ndarray, Acc: np.ndarray) -> dict[str, float]:
     """Max abs differences on the first states: the numbers timed are the same numbers."""
     n = len(q)
     v, a = V[:n], Acc[:n]
+    Y = default.regressor(q, v, a)
     out = {"default vs hand-written NE, rnea": float(np.abs(default.rnea(q, v, a) - ref.rnea(q, v, a)).max()),
-           "default vs hand-written NE, mass_matrix": float(np.abs(default.mass_matrix(q) - ref.mass_matrix(q)).max())}
-    if pin_md is not None:
+           "default vs hand-written NE, mass_matrix": float(np.abs(default.mass_matrix(q) - ref.mass_matrix(q)).max()),
+           "default vs hand-written NE, regressor": float(np.abs(Y - ref.regressor(q, v, a)).max())}
+    if pin_r is not None:
         import pinocchio as pin
 
-        from dvrk_model._pin import crba
-
-        model, data = pin_md
-        tau = np.array([pin.rnea(model, data, q[i], v[i], a[i]) for i in range(n)])
-        M = np.array([crba(model, data, q[i]) for i in range(n)])
+        tau = np.array([pin_r.rnea(q[i], v[i], a[i]) for i in range(n)])
+        M = np.array([pin_r.mass_matrix(q[i]) for i in range(n)])
+        k = min(n, 50)
+        Yp = np.array([pin_r.regressor_qbar(pin.computeJointTorqueRegressor(
+            pin_r.tree, pin_r.tree_data, pin_r.tree_q(q[i]), pin_r.tree_v(v[i]), pin_r.tree_v(a[i])))
+            for i in range(k)])
         out["default vs pin.rnea"] = float(np.abs(default.rnea(q, v, a) - tau).max())
         out["default vs pin.crba (WORLD)"] = float(np.abs(default.mass_matrix(q) - M).max())
+        out["default vs pin.computeJointTorqueRegressor (A^T Y M)"] = float(np.abs(Y[:k, :, :Yp.shape[-1]] - Yp).max())
     return out
 
 
@@ -332,24 +411,65 @@ def _lookup(rows: list[Row], name: str, n: int) -> Row | None:
     return next((r for r in rows if r.name == name and r.n == n and r.us is not None), None)
 
 
+def _default_name(rows: list[Row], fname: str, kind: str) -> str | None:
+    return next((r.name for r in rows if r.name.startswith("PSM() [") and r.name.endswith(f".{fname}, {kind}")), None)
+
+
 def targets(rows: list[Row]) -> list[dict[str, Any]]:
-    """The issue's targets, each with the numbers it was judged on."""
+    """The targets of issue 15, each with the numbers it was judged on (ratios within this run)."""
     out: list[dict[str, Any]] = []
-    batched = [r for r in rows if r.name.startswith("PSM() [") and r.name.endswith(", batched")]
-    batched = batched or [r for r in rows if r.name.startswith("hand-written NE") and r.name.endswith(", batched")]
-    for kind, pin_name in (("rnea", "pin.rnea, Python loop"), ("mass_matrix", "pin.crba (WORLD), Python loop")):
-        for r in (r for r in batched if r.kind == kind and r.n >= 10_000):
-            p = _lookup(rows, pin_name, r.n)
-            if p:
+    par = [r for r in rows if r.name.startswith("pin.rneaInParallel") and r.us is not None]
+    n_par = max((int(re.search(r"\((\d+) thread", r.name).group(1)) for r in par), default=0)
+    par_name = next((r.name for r in par if f"({n_par} thread" in r.name), None)
+    for fname, pin_name in (("rnea", par_name), ("mass_matrix", par_name),
+                            ("regressor", "pin.computeJointTorqueRegressor, Python loop")):
+        name = _default_name(rows, fname, "batched")
+        if name is None or pin_name is None:
+            continue
+        for n in sorted({r.n for r in rows if r.n >= TARGET_N}):
+            r, p = _lookup(rows, name, n), _lookup(rows, pin_name, n)
+            if r and p:
                 ratio = p.us / r.us
-                out.append({"target": f"batched {kind} at N = {r.n} ≥ 2× faster per state than {pin_name}",
-                            "row": r.name, "ratio": ratio, "met": ratio >= 2})
-    for name in ("PSM() [generated].rnea, Python loop", "hand-written NE PSM.rnea, Python loop"):
-        r, p = _lookup(rows, name, 1), _lookup(rows, "pin.rnea, Python loop", 1)
-        if r and p:
-            ratio = r.us / p.us
-            out.append({"target": "one PSM.rnea call within 20× of one pin.rnea call", "row": name,
-                        "ratio": ratio, "met": ratio <= 20})
+                out.append({"target": f"batched {fname} at N = {n:,} at least 4x faster per state than {pin_name}",
+                            "row": name, "n": n, "ratio": ratio, "met": ratio >= 4})
+    name = _default_name(rows, "rnea", "Python loop")
+    r, p = (_lookup(rows, name, 1) if name else None), _lookup(rows, "pin.rnea, Python loop", 1)
+    if r and p:
+        ratio = r.us / p.us
+        out.append({"target": "one PSM().rnea call at most 3x one pin.rnea call", "row": name, "n": 1,
+                    "ratio": ratio, "met": ratio <= 3})
+        k = _lookup(rows, "compiled single-state kernel .rnea (no PSM validation), Python loop", 1)
+        if k:
+            out.append({"target": "one compiled-kernel call (a PSM fast path) at most 3x one pin.rnea call",
+                        "row": k.name, "n": 1, "ratio": k.us / p.us, "met": k.us / p.us <= 3})
+    return out
+
+
+def ops_rows(rows: list[Row], machine: dict[str, Any], cores: int, ext: Any) -> list[dict[str, Any]]:
+    """Arithmetic per state (counted in the generated code) and the rate achieved at the largest batch."""
+    try:
+        from dvrk_model.generated import psm_dynamics
+    except ImportError:
+        return []
+    peak = cpu_peak(machine)
+    threads = ext.get_num_threads() if ext is not None else 1
+    n = max((r.n for r in rows), default=0)
+    out = []
+    for fname in ("rnea", "mass_matrix", "regressor", "forward_dynamics"):
+        ops = psm_dynamics.OPS[fname]
+        row = {"function": fname, "flops_per_state": ops["flops_per_state"], "trig_per_state": ops["per_state"]["trig"],
+               "flops_per_arm": sum(ops["per_arm"][k] for k in ("add", "mul", "div"))}
+        for kind, nthreads in (("batched", threads), ("batched, 1 thread", 1)):
+            name = _default_name(rows, fname, kind)
+            r = _lookup(rows, name, n) if name else None
+            if r is None:
+                continue
+            gflops = ops["flops_per_state"] / (r.us * 1e3)
+            row[kind] = {"n": n, "us": r.us, "threads": nthreads, "gflops": gflops}
+            if "GHz" in peak:
+                row[kind]["of_scalar_peak"] = gflops / (peak["scalar_gflops_per_core"] * nthreads)
+                row[kind]["of_vector_peak"] = gflops / (peak["vector_gflops_per_core"] * nthreads)
+        out.append(row)
     return out
 
 
@@ -358,9 +478,10 @@ def format_report(report: Report) -> str:
     sizes = sorted({r.n for r in report.rows})
     names = list(dict.fromkeys(r.name for r in report.rows))
     pin_rnea = {n: _lookup(report.rows, "pin.rnea, Python loop", n) for n in sizes}
+    width = max([len(n) for n in names] + [48]) + 2
     lines = [("µs per state (× = speed-up over pin.rnea in a Python loop at the same N; * = Python loop timed on "
               "a subset of the states and extrapolated)"), ""]
-    head = f"{'method':<48}" + "".join(f"{'N = ' + format(n, ','):>22}" for n in sizes)
+    head = f"{'method':<{width}}" + "".join(f"{'N = ' + format(n, ','):>22}" for n in sizes)
     lines += [head, "-" * len(head)]
     for name in names:
         cells = []
@@ -372,15 +493,31 @@ def format_report(report: Report) -> str:
             p = pin_rnea[n]
             ratio = f" ({p.us / r.us:.3g}×)" if p else ""
             cells.append(f"{_fmt_us(r.us) + ('*' if r.extrapolated else ' ') + ratio:>22}")
-        lines.append(f"{name:<48}" + "".join(cells))
+        lines.append(f"{name:<{width}}" + "".join(cells))
     failed = [r for r in report.rows if r.us is None]
     for r in {r.name: r for r in failed}.values():
         lines.append(f"  {r.name}: {r.note}")
     lines += ["", "Agreement of the timed functions (max abs difference):"]
     lines += [f"  {k}: {v:.2e}" for k, v in report.agreement.items()]
-    lines += ["", "Targets (issue 7):"]
+    lines += ["", "Targets (issue 15):"]
     lines += [f"  [{'met' if t['met'] else 'NOT met'}] {t['target']}: {t['row']}: ratio {t['ratio']:.3g}"
-              for t in report.targets] or ["  (not evaluated: Pinocchio rows or N ≥ 10 000 missing; run without --quick)"]
+              for t in report.targets] or [f"  (not evaluated: Pinocchio rows or N ≥ {TARGET_N:,} missing; run without --quick)"]
+    lines += ["", "Arithmetic per state (operations counted in the generated code) and the rate achieved:"]
+    peak = cpu_peak(report.machine)
+    if "GHz" in peak:
+        lines.append(f"  peak per core at {peak['GHz']:.2f} GHz: {peak['scalar_gflops_per_core']:.1f} GFLOP/s scalar "
+                     f"(2 FP ops/cycle, no FMA), {peak['scalar_fma_gflops_per_core']:.1f} with scalar FMA, "
+                     f"{peak['vector_gflops_per_core']:.1f} vector ({peak['vector_flops_per_cycle']} flops/cycle)")
+    for o in report.ops:
+        cells = [f"  {o['function']:<17} {o['flops_per_state']:>5} flops + {o['trig_per_state']} cos/sin per state "
+                 f"({o['flops_per_arm']} once per arm)"]
+        for kind in ("batched", "batched, 1 thread"):
+            if kind in o:
+                x = o[kind]
+                share = (f", {100 * x['of_scalar_peak']:.0f}% of scalar peak, {100 * x['of_vector_peak']:.1f}% of vector"
+                         if "of_scalar_peak" in x else "")
+                cells.append(f"{kind} ({x['threads']} thr) {x['us']:.3g} µs: {x['gflops']:.2f} GFLOP/s{share}")
+        lines.append("; ".join(cells))
     lines += ["", "Subprocesses (best wall time):"]
     for k, v in report.subprocess.items():
         lines.append(f"  {k}: " + (f"{v['seconds']:.2f} s (exit {v['exit_code']})" if "seconds" in v else v["note"]))
@@ -400,8 +537,10 @@ def subprocess_times(repeat: int, run_check: bool) -> dict[str, Any]:
     out: dict[str, Any] = {}
     base = time_subprocess(["-c", "pass"], repeat)
     imp = time_subprocess(["-c", "import dvrk_model"], repeat)
+    first = time_subprocess(["-c", "import dvrk_model; dvrk_model.PSM()"], repeat)
     out["python -c pass (interpreter start)"] = base
     out["python -c 'import dvrk_model'"] = imp
+    out["python -c 'import dvrk_model; dvrk_model.PSM()'"] = first
     if not run_check:
         out["python -m dvrk_model.check"] = {"note": "skipped (--no-check)"}
     elif importlib.util.find_spec("dvrk_model.check") is None:
@@ -416,7 +555,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="N = 1, 100, 1000 and short timings (seconds)")
     parser.add_argument("--sizes", help="comma-separated batch sizes (default 1,100,10000,100000)")
     parser.add_argument("--json", metavar="PATH", help="also write the results as JSON")
-    parser.add_argument("--urdf", metavar="PATH", default=str(DEFAULT_URDF), help="URDF read by Pinocchio")
+    parser.add_argument("--urdf", metavar="PATH",
+                        help="URDF read by Pinocchio (default: dvrk_model.urdf.urdf_string(PSM()) at run time)")
     parser.add_argument("--seed", type=nonneg_int, default=0)
     parser.add_argument("--loop-cap", type=int, default=2000, help="states timed in Pinocchio / fast Python loops")
     parser.add_argument("--no-check", action="store_true", help="do not time python -m dvrk_model.check")
@@ -430,8 +570,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--sizes must be positive integers separated by commas; got {args.sizes!r}")
     if args.loop_cap < 1:
         parser.error(f"--loop-cap must be ≥ 1; got {args.loop_cap}")
-    urdf = Path(args.urdf)
-    if args.urdf != str(DEFAULT_URDF) and not urdf.is_file():
+    urdf = Path(args.urdf) if args.urdf else None
+    if urdf is not None and not urdf.is_file():
         parser.error(f"--urdf {args.urdf!r}: no such file")
     if args.json:
         folder = Path(args.json).resolve().parent

@@ -14,6 +14,8 @@ ROOT = Path(__file__).resolve().parents[1]
 CASES = [
     ("dvrk_model.check", ["--seed", "-1"], "--seed: must be an integer >= 0"),
     ("dvrk_model.check", ["--samples", "x"], "--samples: must be an integer >= 0"),
+    ("dvrk_model.check", ["--bodies", "wpi"], "argument --bodies: invalid choice: 'wpi'"),
+    ("dvrk_model.check", ["--robot", "ur5", "--bodies", "notes"], "--robot cannot be combined"),
     ("dvrk_model.robots", ["ur7"], "unknown robot 'ur7'"),
     ("dvrk_model.robots", ["ur5", "--seed", "-3"], "--seed: must be an integer >= 0"),
     ("dvrk_model.simulate", ["--controller", "ctc", "--trajectory", "quintic", "--move-time", "0"], "--move-time: must be > 0"),
@@ -24,6 +26,7 @@ CASES = [
     ("dvrk_model.symbolic", ["--budget", "nan"], "--budget: must be finite"),
     ("dvrk_model.codegen", ["--bogus"], "unrecognized arguments: --bogus"),
     ("dvrk_model.urdf", [], "required: -o/--output"),
+    ("dvrk_model.urdf", ["-o", "x.urdf", "--names", "ros"], "argument --names: invalid choice: 'ros'"),
 ]
 
 

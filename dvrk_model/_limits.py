@@ -1,0 +1,123 @@
+"""Input limits: how big a file, how many samples, how long a simulation a command accepts.
+
+Every limit has a default and an environment variable that changes it (read at the moment
+the limit is checked, so it works for the command lines and for library calls alike)::
+
+    DVRK_MODEL_MAX_SAMPLES=2000000 python -m dvrk_model.check --samples 1500000
+
+A request beyond a limit is refused up front, before any work or allocation, with one line
+that names the argument, the limit and the variable that raises it (a ``ValueError``, so the
+commands exit 2). :func:`limits_table` is the README's "Input limits" table.
+
+>>> check_limit("samples", 10**9, "--samples")
+Traceback (most recent call last):
+...
+ValueError: --samples = 1000000000 exceeds the limit of 100000 (random states of check/robots); set the environment variable DVRK_MODEL_MAX_SAMPLES to raise it
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from typing import Any
+
+__all__ = ["LIMITS", "Limit", "check_limit", "limit", "limit_value", "limits_table"]
+
+
+@dataclass(frozen=True)
+class Limit:
+    """One input limit: ``default`` (in ``unit``), the environment variable ``env`` that overrides
+    it, and ``what`` it bounds (one phrase, also the README's description)."""
+
+    default: float
+    env: str
+    unit: str
+    what: str
+    applies_to: str
+
+    @property
+    def how_to_change(self) -> str:
+        return f"set the environment variable {self.env} to raise it"
+
+
+MiB = 1 << 20
+
+LIMITS: dict[str, Limit] = {
+    "params_bytes": Limit(1 * MiB, "DVRK_MODEL_MAX_PARAMS_BYTES", "bytes", "size of a parameter file",
+                          "`--params` of check/urdf, `params.load_params`"),
+    "params_depth": Limit(32, "DVRK_MODEL_MAX_PARAMS_DEPTH", "levels", "nesting of tables/arrays in a parameter file",
+                          "`--params`, `params.load_params`"),
+    "urdf_bytes": Limit(8 * MiB, "DVRK_MODEL_MAX_URDF_BYTES", "bytes", "size of a URDF file read",
+                        "`check --urdf`"),
+    "urdf_links": Limit(1000, "DVRK_MODEL_MAX_URDF_LINKS", "links", "links (or joints) of a URDF read",
+                        "`check --urdf`"),
+    "recording_bytes": Limit(512 * MiB, "DVRK_MODEL_MAX_RECORDING_BYTES", "bytes", "size of a recording read",
+                             "`identify --data`"),
+    "samples": Limit(100_000, "DVRK_MODEL_MAX_SAMPLES", "states", "random states of check/robots",
+                     "`check --samples`, `robots --samples`"),
+    "duration": Limit(3600, "DVRK_MODEL_MAX_DURATION", "s", "simulated time",
+                      "`simulate --duration`, `simulate.simulate`"),
+    "output_samples": Limit(1_000_000, "DVRK_MODEL_MAX_OUTPUT_SAMPLES", "samples",
+                            "output samples of a simulation (duration × sample rate + 1)",
+                            "`simulate --duration/--sample-rate`, `simulate.simulate`"),
+}
+
+
+def _fmt(x: float) -> str:
+    if float(x).is_integer() and abs(x) < 1e16:
+        return str(int(x))
+    return f"{x:g}"
+
+
+def limit(name: str, value: Any, maximum: float, how_to_change: str = "", what: str = "") -> Any:
+    """Return ``value`` if ``value <= maximum``; otherwise raise ``ValueError`` in one line:
+    ``"{name} = {value} exceeds the limit of {maximum} ({what}); {how_to_change}"``.
+
+    ``value`` is any real number (an ``int`` of any size is compared exactly).
+    """
+    if value <= maximum:
+        return value
+    shown = _fmt(value) if not isinstance(value, int) or abs(value) < 10**30 else f"an integer of {len(str(abs(value)))} digits"
+    msg = f"{name} = {shown} exceeds the limit of {_fmt(maximum)}"
+    if what:
+        msg += f" ({what})"
+    if how_to_change:
+        msg += f"; {how_to_change}"
+    raise ValueError(msg)
+
+
+def limit_value(key: str) -> float:
+    """The current value of limit ``key`` of :data:`LIMITS`: its environment variable if set, else the default.
+
+    Raises ``ValueError`` naming the variable if it is set to something that is not a number > 0.
+    """
+    lim = LIMITS[key]
+    text = os.environ.get(lim.env)
+    if text is None or not text.strip():
+        return lim.default
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"environment variable {lim.env} must be a number > 0 ({lim.unit}); got {text!r}")
+    return int(value) if value.is_integer() else value
+
+
+def check_limit(key: str, value: Any, name: str) -> Any:
+    """:func:`limit` with the maximum, the description and the how-to of ``LIMITS[key]``; returns ``value``."""
+    lim = LIMITS[key]
+    return limit(name, value, limit_value(key), lim.how_to_change, lim.what)
+
+
+def limits_table() -> str:
+    """The Markdown table of every limit (defaults, not the current environment) for the README."""
+    def shown(lim: Limit) -> str:
+        if lim.unit == "bytes":
+            return f"{lim.default / MiB:g} MiB"
+        return f"{_fmt(lim.default)} {lim.unit}"
+
+    rows = ["| limit | default | environment variable | applies to |", "|---|---|---|---|"]
+    rows += [f"| {lim.what} | {shown(lim)} | `{lim.env}` | {lim.applies_to} |" for lim in LIMITS.values()]
+    return "\n".join(rows)

@@ -1,0 +1,405 @@
+"""The MJCF in MuJoCo against the package's model: accelerations, mass matrix, bias forces, tool pose,
+friction and rotor inertia, motors, a 2 s simulation, the URDF route's known limitation, tampered
+files, the committed artefact, the command line and the picture.
+
+Independent references: MuJoCo 4 itself (its own composite-rigid-body and recursive Newton–Euler
+on the bodies of the MJCF, its constraint solver, its integrator) against the package's
+hand-written Newton–Euler (``reference_psm``) and its SciPy integration; the dVRK's joint map
+written out here from ref/dvrk-psm.md §1 (signs (−1, −1, +1), insertion offset 0.4318 − 0.4162 m,
+base rotation X), not taken from dvrk_model.dvrk.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pytest
+from _helpers import EXACT, assert_close, random_links, reference_psm
+
+mujoco = pytest.importorskip("mujoco", reason="MuJoCo is not installed (pip install mujoco, or dvrk-model[sim]); "
+                                              "the MJCF's dynamics cannot be checked without it")
+
+from dvrk_model import Geometry  # noqa: E402
+from dvrk_model import mjcf as M  # noqa: E402
+from dvrk_model.psm import Actuation  # noqa: E402
+from dvrk_model.simulate import ComputedTorque, Sinusoid, ZeroTorque, simulate  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+COMMITTED = ROOT / "mjcf" / "psm.xml"
+SEED = 20261214
+
+# The dVRK's joint map and base frame (ref/dvrk-psm.md §1 and dvrk.py's docstring), written out here
+SIGNS = np.array([-1.0, -1.0, 1.0])
+INSERTION_SHIFT = 0.4318 - 0.4162                   # m: q̄3 = insertion − 0.0156
+X_BASE = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
+
+QACC_RTOL = 1e-9        # relative: two exact float64 computations (measured 3e-14; the issue asks ≤ 1e-6)
+ACC_FLOOR = 1.0         # rad/s², m/s²: below it the accelerations are compared absolutely
+COUPLED_QACC = 1e-3     # relative: what MuJoCo's stiffest soft equalities reach (measured 1e-4 … 1e-3)
+TRAJ_TOL = 1e-3         # rad, m: the issue's bound for the 2 s zero-torque run at MuJoCo's defaults
+RK4_TRAJ_TOL = 1e-5     # rad, m: MuJoCo's RK4 at its default 2 ms step (measured 6e-7 over 2 s)
+DRIFT_TOL = 1e-8        # rad, m: equality drift of the coupled formulation over 2 s (measured 8e-10)
+CREEP = 1e-3            # MuJoCo's dry friction at rest leaves (1 − d) = 1e-4 of the free acceleration
+
+
+def _u(qbar):
+    """dVRK joint values of q̄ (independent of dvrk.py)."""
+    return SIGNS * (np.asarray(qbar) - np.array([0.0, 0.0, -INSERTION_SHIFT]))
+
+
+def _states(arm, n, rng, vscale=(1.0, 1.0, 0.2)):
+    q = rng.uniform(arm.limits.lower, arm.limits.upper, (n, 3))
+    qd = rng.uniform(-1, 1, (n, 3)) * vscale
+    qdd = rng.uniform(-2, 2, (n, 3)) * vscale
+    return q, qd, qdd
+
+
+class _States:
+    def __init__(self, q, qd, qdd):
+        self.qbar, self.qbar_d, self.qbar_dd = q, qd, qdd
+
+
+def _model(arm, **kw):
+    m = mujoco.MjModel.from_xml_string(M.mjcf_string(arm, **kw))
+    return m, mujoco.MjData(m)
+
+
+def _set(m, d, qbar, qbar_d, tau=None):
+    """qpos/qvel of the folded 3-joint MJCF set by hand from the dVRK map; forces through qfrc_applied."""
+    assert m.nq == m.nv == 3
+    jq = [m.joint(n).qposadr[0] for n in ("yaw", "pitch", "insertion")]
+    jv = [m.joint(n).dofadr[0] for n in ("yaw", "pitch", "insertion")]
+    d.qpos[jq], d.qvel[jv] = _u(qbar), SIGNS * np.asarray(qbar_d)
+    d.ctrl[:] = 0.0
+    d.qfrc_applied[:] = 0.0
+    if tau is not None:
+        d.qfrc_applied[jv] = SIGNS * np.asarray(tau)
+    mujoco.mj_forward(m, d)
+    return jv
+
+
+def _rel(a, ref):
+    return np.abs(a - ref).max() / max(np.abs(ref).max(), ACC_FLOOR)
+
+
+# ---- the committed artefact and the writer ---------------------------------------------------------
+def test_committed_mjcf_is_regenerated_byte_for_byte(tmp_path):
+    assert COMMITTED.read_text(encoding="utf-8") == M.mjcf_string(reference_psm()), \
+        "mjcf/psm.xml is stale: run `python -m dvrk_model.mjcf -o mjcf/psm.xml`"
+    out = tmp_path / "psm.xml"
+    assert M.main(["-o", str(out)]) == 0
+    assert out.read_bytes() == COMMITTED.read_bytes()
+    assert not [p for p in tmp_path.iterdir() if p.name != "psm.xml"], "the atomic write left a temporary file"
+
+
+def test_writer_is_deterministic_and_inertials_are_full_precision():
+    arm = reference_psm(links=random_links(np.random.default_rng(SEED), 8))
+    text = M.mjcf_string(arm)
+    assert text == M.mjcf_string(arm)
+    for formulation in M.FORMULATIONS:                                   # well-formed XML (no "--" in comments)
+        for rigid in (False, True):
+            ET.fromstring(M.mjcf_string(arm, formulation=formulation, rigid=rigid))
+    bodies = {b.get("name"): b for b in ET.fromstring(text).iter("body")}
+    links = {b.name: link for b, link in zip(arm.bodies, arm.links)}
+    checked = 0
+    for part in M.fold(arm).parts:
+        if part.kind == "translation":
+            continue
+        inertial = bodies[part.name].find("inertial")
+        link = links[part.source]
+        I = link.inertia
+        sign = -1.0 if part.kind == "reflected" else 1.0                 # the mirrored distribution
+        assert float(inertial.get("mass")) == link.mass                  # repr: round-trip exact
+        assert [float(x) for x in inertial.get("pos").split()] == list(sign * link.com + 0.0)
+        assert [float(x) for x in inertial.get("fullinertia").split()] == [I[0, 0], I[1, 1], I[2, 2], I[0, 1],
+                                                                            I[0, 2], I[1, 2]]
+        checked += 1
+    assert checked == arm.n
+
+
+def test_default_arm_folds_without_constraints():
+    fd = M.fold(reference_psm())
+    kinds = {p.name: p.kind for p in fd.parts}
+    assert kinds == {"yaw_link": "rigid", "pitch_back": "moved", "pitch_bottom_rotation": "rotation",
+                     "pitch_bottom_translation": "translation", "pitch_end": "rigid", "insertion": "rigid",
+                     "pitch_top_rotation": "rotation", "pitch_top_translation": "translation",
+                     "pitch_front": "rigid", "insertion_stage": "reflected"}
+    m, _ = _model(reference_psm())
+    assert (m.nq, m.nv, m.nu, m.neq) == (3, 3, 3, 0)              # no equality: nothing to drift
+    assert [m.joint(i).name for i in range(m.njnt)] == ["yaw", "pitch", "insertion"]
+    assert m.body_gravcomp[m.body("insertion_stage").id] == M.REFLECTED_GRAVCOMP
+
+
+def test_every_mujoco_body_is_physical():
+    """Moved and mirrored bodies and point masses: each a real mass distribution, as MuJoCo stores it."""
+    for arm in (reference_psm(), reference_psm(links=random_links(np.random.default_rng(SEED), 8))):
+        m, _ = _model(arm)
+        for b in range(1, m.nbody):
+            mass, I = m.body_mass[b], np.sort(m.body_inertia[b])
+            if mass == 0:
+                assert not I.any(), m.body(b).name              # a frame only (no carrier here has none)
+                continue
+            assert mass > 0 and I[0] >= 0 and I[2] <= (I[0] + I[1]) * (1 + 1e-12), (m.body(b).name, mass, I)
+
+
+# ---- dynamics against the model ----------------------------------------------------------------------
+@pytest.mark.parametrize("bodies", ["dvrk", "notes"])
+def test_qacc_mass_matrix_bias_and_tool_pose_equal_the_model(bodies):
+    """The issue's rows on 30 random states within the limits (--rigid), with qpos set by hand."""
+    arm = reference_psm(bodies=bodies)
+    m, d = _model(arm, rigid=True)
+    rng = np.random.default_rng(SEED)
+    q, qd, qdd = _states(arm, 30, rng)
+    tau = arm.rnea(q, qd, qdd) + rng.uniform(-1, 1, (30, 3))      # forces the model did not produce
+    fd = arm.forward_dynamics(q, qd, tau)
+    B, h, T = arm.mass_matrix(q), arm.rnea(q, qd, 0 * q), arm.fk(q)
+    Mfull = np.zeros((3, 3))
+    worst = 0.0
+    for i in range(len(q)):
+        jv = _set(m, d, q[i], qd[i], tau[i])
+        worst = max(worst, _rel(SIGNS * d.qacc[jv], fd[i]))
+        mujoco.mj_fullM(m, d, Mfull)
+        S = np.diag(SIGNS)
+        assert_close(S @ Mfull[np.ix_(jv, jv)] @ S, B[i], atol=EXACT, what="mj_fullM vs PSM.mass_matrix")
+        assert_close(SIGNS * (d.qfrc_bias - d.qfrc_gravcomp)[jv], h[i], atol=10 * EXACT,
+                     what="qfrc_bias - qfrc_gravcomp vs PSM.rnea(q, qd, 0)")
+        site = d.site("tool_tip")
+        assert_close(site.xpos, X_BASE @ T[i, :3, 3], atol=EXACT, what="tool_tip position vs X fk")
+        assert_close(site.xmat.reshape(3, 3), X_BASE @ T[i, :3, :3], atol=EXACT, what="tool_tip rotation vs X fk")
+    assert worst <= QACC_RTOL, f"MuJoCo's qacc differs from PSM.forward_dynamics by {worst:.3e} (relative)"
+
+
+def test_check_rows_pass_on_the_default_and_a_random_arm():
+    rng = np.random.default_rng(SEED + 1)
+    for arm in (reference_psm(), reference_psm(actuation=Actuation([0.1, 0.15, 0.5], [0.05, 0.04, 1.0],
+                                                                   [0.02, -0.03, 0.1], [0.01, 0.02, 0.3]))):
+        rows = M.mujoco_rows(arm, _States(*_states(arm, 25, rng)))
+        assert rows and all(r.passed for r in rows), [(r.name, r.error) for r in rows if not r.passed]
+        assert len(rows) == (6 if arm.actuation.is_zero else 12)
+
+
+def test_armature_viscous_and_offset_are_exact_even_at_rest():
+    """damping = viscous, armature = rotor inertia, a bias actuator = the offset: equal at every state."""
+    act = Actuation(coulomb=[0, 0, 0], viscous=[0.05, 0.04, 1.0], offset=[0.02, -0.03, 0.1], armature=[0.01, 0.02, 0.3])
+    arm = reference_psm(actuation=act)
+    m, d = _model(arm)
+    rng = np.random.default_rng(SEED + 2)
+    q, qd, _ = _states(arm, 20, rng)
+    qd[:5] = 0.0
+    tau = rng.uniform(-1, 1, (20, 3))
+    ref = arm.forward_dynamics(q, qd, tau)
+    for i in range(len(q)):
+        jv = _set(m, d, q[i], qd[i], tau[i])
+        assert _rel(SIGNS * d.qacc[jv], ref[i]) <= QACC_RTOL
+    assert m.nu == 6 and m.actuator("yaw_friction_offset").biasprm[0] == -SIGNS[0] * 0.02
+    m_rigid, _ = _model(arm, rigid=True)
+    assert m_rigid.nu == 3 and not m_rigid.dof_armature.any() and not m_rigid.dof_damping.any()
+
+
+def test_dry_friction_equals_coulomb_only_away_from_zero_velocity():
+    """MuJoCo's frictionloss is a constraint: sliding, it applies −f_c sign(q̇) exactly; at rest it holds
+    the joint against net forces below f_c, where the model (sign(0) = 0) has no friction at all."""
+    fc = np.array([0.1, 0.15, 0.5])
+    arm = reference_psm(actuation=Actuation(coulomb=fc))
+    m, d = _model(arm)
+    rng = np.random.default_rng(SEED + 3)
+    q, qd, _ = _states(arm, 20, rng)
+    qd = np.sign(qd) * np.maximum(np.abs(qd), [0.3, 0.3, 0.05])     # sliding, above the measured band
+    tau = rng.uniform(-1, 1, (20, 3))
+    ref = arm.forward_dynamics(q, qd, tau)
+    for i in range(len(q)):
+        jv = _set(m, d, q[i], qd[i], tau[i])
+        assert _rel(SIGNS * d.qacc[jv], ref[i]) <= QACC_RTOL, i
+    # at rest, gravity held by the motors and a net force of half the friction: MuJoCo holds
+    for i in range(5):
+        push = 0.5 * fc * np.sign(rng.uniform(-1, 1, 3))
+        tau_i = arm.gravity(q[i]) + push
+        jv = _set(m, d, q[i], np.zeros(3), tau_i)
+        free = np.linalg.solve(arm.mass_matrix(q[i]), push)            # the model's acceleration
+        assert_close(arm.forward_dynamics(q[i], np.zeros(3), tau_i), free, atol=1e-12, what="model at rest")
+        assert np.abs(d.qacc[jv]).max() <= CREEP * np.abs(free).max(), (d.qacc[jv], free)
+
+
+def test_motors_zero_control_is_zero_force_and_ctrl_is_the_effort():
+    arm = reference_psm()
+    m, d = _model(arm)
+    rng = np.random.default_rng(SEED + 4)
+    q, qd, _ = _states(arm, 10, rng)
+    tau = rng.uniform(-1, 1, (10, 3))                                   # within the effort limits
+    for i in range(len(q)):
+        jv = _set(m, d, q[i], qd[i])
+        assert not d.qfrc_actuator.any()
+        a0 = d.qacc.copy()
+        jv = _set(m, d, q[i], qd[i], tau[i])
+        a_applied = d.qacc.copy()
+        d.qfrc_applied[:] = 0.0
+        d.ctrl[[m.actuator(n).id for n in ("yaw", "pitch", "insertion")]] = SIGNS * tau[i]
+        mujoco.mj_forward(m, d)
+        assert_close(d.qacc, a_applied, atol=1e-12, what="ctrl vs qfrc_applied")
+        assert not np.allclose(a0, a_applied)
+    assert_close(m.actuator_ctrlrange[:, 1], arm.limits.effort, atol=0.0, what="ctrlrange")
+    assert_close(m.actuator_forcerange[:, 1], arm.limits.effort, atol=0.0, what="forcerange")
+    assert_close(m.jnt_range, [[-1.588, 1.588], [-0.925025, 0.925025], [0.0, 0.24]], atol=1e-12, what="ranges")
+    assert_close(m.qpos0, [0.0, 0.0, INSERTION_SHIFT], atol=1e-15, what="qpos0 = home")
+
+
+# ---- simulation ------------------------------------------------------------------------------------------
+def test_two_seconds_zero_torque_at_mujocos_defaults_match_the_package():
+    """No gravity: the arm coasts (Coriolis and centrifugal coupling), within its limits, 2 s at 2 ms Euler."""
+    arm = reference_psm(g0=(0.0, 0.0, 0.0))
+    q0, qd0 = (0.3, -0.4, 0.05), (0.5, 0.5, 0.0)
+    ref = simulate(arm, ZeroTorque(), q0, qd0, 2.0, progress=False, sample_rate=500)
+    run = M.simulate_mujoco(arm, ZeroTorque(), q0, qd0, 2.0, sample_rate=500)
+    assert not ref.violations and run.success and run.t.shape == ref.t.shape
+    assert_close(run.t, ref.t, atol=1e-12, what="sample times")
+    err = np.abs(run.qbar - ref.qbar).max(axis=0)
+    assert np.all(err <= TRAJ_TOL), f"MuJoCo vs dvrk_model.simulate over 2 s: {err} (rad, rad, m)"
+    assert err.max() > 1e-6                 # Euler's first-order error is there: the comparison is real
+    via = simulate(arm, ZeroTorque(), q0, qd0, 2.0, backend="mujoco", sample_rate=500)
+    assert via.backend == "mujoco" and np.array_equal(via.qbar, run.qbar)
+
+
+def test_with_gravity_the_difference_is_the_integrator():
+    """The zero-torque arm falls (inverted pendulum, insertion pulled out); Euler at 2 ms is off by ~0.1 rad
+    after 0.4 s, MuJoCo's RK4 at the same step agrees to 1e-5, and Euler's error shrinks with the step."""
+    arm = reference_psm()
+    q0 = (0.2, 0.3, 0.05)
+    ref = simulate(arm, ZeroTorque(), q0, None, 0.4, progress=False, sample_rate=500)
+    rk4 = M.mjcf_string(arm).replace("<option ", '<option integrator="RK4" ', 1)
+    err_rk4 = np.abs(M.simulate_mujoco(arm, ZeroTorque(), q0, None, 0.4, mjcf_xml=rk4, joint_limits=False,
+                                       sample_rate=500).qbar - ref.qbar).max()
+    assert err_rk4 <= RK4_TRAJ_TOL
+    err = [np.abs(M.simulate_mujoco(arm, ZeroTorque(), q0, None, 0.4, timestep=dt, joint_limits=False,
+                                    sample_rate=500).qbar - ref.qbar).max()
+           for dt in (0.002, 0.0002)]
+    assert err[0] > TRAJ_TOL and err[1] < err[0] / 5, err            # first order: ~10x for a 10x smaller step
+
+
+def test_controllers_drive_the_mjcf_through_the_motors():
+    arm = reference_psm()
+    traj = Sinusoid([0.1, 0.1, 0.1], [0.2, 0.1, 0.02], frequency=0.5)
+    ctc = ComputedTorque(arm, traj, omega=10.0)
+    run = M.simulate_mujoco(arm, ctc, traj(0.0)[0], traj(0.0)[1], 1.0)
+    assert run.success and not [v for v in run.violations if v.bound == "effort"]
+    assert np.abs(run.tracking_error).max() < 2e-3                       # a perfect model, ZOH at 2 ms
+
+
+def test_coupled_formulation_drift_and_accuracy_are_as_stated():
+    arm = reference_psm(g0=(0.0, 0.0, 0.0))
+    xml = M.mjcf_string(arm, formulation="coupled")
+    ma = M.load_mjcf(xml, arm)
+    assert ma.model.neq == 3 and ma.model.nv == 6             # pitch_back, pitch_bottom (+ pitch_top), stage
+    ma.set_state((0.3, -0.4, 0.05), (0.5, 0.5, 0.0))
+    drift = 0.0
+    for _ in range(1000):                                      # 2 s at 2 ms
+        mujoco.mj_step(ma.model, ma.data)
+        for qa, _, j, c in ma.coupled:
+            x = ma.data.qpos[ma.qadr[j]] - ma.model.qpos0[ma.qadr[j]]
+            drift = max(drift, abs(ma.data.qpos[qa] - ma.model.qpos0[qa] - c[1] * x))
+    assert drift <= DRIFT_TOL
+    rows = M.mujoco_rows(arm, _States(*_states(arm, 20, np.random.default_rng(SEED + 5))), mjcf_xml=xml)
+    by = {r.name.split(": ", 1)[1]: r for r in rows}
+    assert not by["qacc (mj_forward) = PSM.forward_dynamics, relative"].passed      # soft: not exact …
+    assert by["qacc (mj_forward) = PSM.forward_dynamics, relative"].error <= COUPLED_QACC   # … but close
+    assert all(r.passed for k, r in by.items() if not k.startswith(("qacc", "coupled")))
+
+
+def test_unfoldable_arm_falls_back_to_equalities():
+    """σ ≠ 0: pitch_back turns about a point off the yaw axis — no 3-joint tree has its energy."""
+    arm = reference_psm(geometry=Geometry(sigma=0.0568))
+    kinds = {p.source: p.kind for p in M.fold(arm).parts}
+    assert kinds["pitch_back"] == "coupled" and kinds["pitch_end"] == "rigid"
+    rows = M.mujoco_rows(arm, _States(*_states(arm, 15, np.random.default_rng(SEED + 6))))
+    qacc = next(r for r in rows if r.name.endswith("relative"))
+    assert 0 < qacc.error <= COUPLED_QACC
+    assert all(r.passed for r in rows if "qacc" not in r.name)
+
+
+# ---- the URDF route and tampered files -------------------------------------------------------------------
+def test_mujoco_reading_the_urdf_is_wrong_known_limitation():
+    """KNOWN LIMITATION (MuJoCo 4.0): its reading of urdf/psm.urdf turns <mimic> into soft equalities;
+    its qacc is off by O(1) relative while its mass matrix and bias forces are right. If this test
+    fails because the qacc row passes, MuJoCo has started to enforce mimic joints exactly."""
+    from dvrk_model.urdf import urdf_string
+
+    arm = reference_psm()
+    rows = M.mujoco_urdf_rows(arm, urdf_string(arm), _States(*_states(arm, 20, np.random.default_rng(SEED + 7))))
+    by = {r.name.split(": ", 1)[1]: r for r in rows}
+    assert by["qacc (mj_forward) = PSM.forward_dynamics, relative"].error > 0.1
+    assert by["coupled joints' qacc = multiplier x driver's"].error > 1.0
+    for key in ("mj_fullM projected = PSM.mass_matrix + armature", "qfrc_bias - qfrc_gravcomp projected = "
+                "PSM.rnea(q, qd, 0)", "tool_tip pose = X PSM.fk", "joint ranges = PSM.limits (dVRK values)"):
+        assert by[key].passed, (key, by[key].error)
+
+
+def _tamper(xml: str, body: str, attr: str, value: str, tag: str = "body") -> str:
+    root = ET.fromstring(xml)
+    el = next(e for e in root.iter(tag) if e.get("name") == body)
+    target = el.find("inertial") if attr == "mass" else el
+    assert target.get(attr) is not None, (body, attr)
+    target.set(attr, value)
+    return ET.tostring(root, encoding="unicode")
+
+
+@pytest.mark.parametrize("formulation, tag, name, attr, value, failing", [
+    ("folded", "body", "pitch_end", "mass", "2.2", {"qacc", "mj_fullM"}),
+    ("folded", "body", "insertion_stage", "gravcomp", "1.0", {"qacc", "qfrc_bias"}),
+    ("folded", "body", "pitch_back", "pos", "-0.04 0.0 0.01", {"qacc", "mj_fullM"}),
+    ("coupled", "joint", "pitch_bottom_joint_coupling", "polycoef", "0.0 1.1 0.0 0.0 0.0", {"mj_fullM"}),
+])
+def test_tampered_mjcf_fails_the_named_row(formulation, tag, name, attr, value, failing):
+    arm = reference_psm()
+    states = _States(*_states(arm, 12, np.random.default_rng(SEED + 8)))
+    xml = M.mjcf_string(arm, rigid=True, formulation=formulation)
+    before = {r.name.split(": ", 1)[1].split(" ")[0]: r.passed for r in M.mujoco_rows(arm, states, mjcf_xml=xml)}
+    after = {r.name.split(": ", 1)[1].split(" ")[0]: r.passed
+             for r in M.mujoco_rows(arm, states, mjcf_xml=_tamper(xml, name, attr, value, tag))}
+    for row in failing:
+        assert before[row] and not after[row], (row, before[row], after[row])
+
+
+# ---- command line and picture ----------------------------------------------------------------------------
+@pytest.mark.parametrize("argv, message", [
+    ([], "give -o/--output"),
+    (["-o", "/nonexistent-folder/psm.xml"], "does not exist"),
+    (["-o", "x.xml", "--formulation", "soft"], "invalid choice"),
+    (["-o", "x.xml", "--params", "/nonexistent.toml"], "nonexistent.toml"),
+])
+def test_cli_bad_input_exits_2_with_one_line(argv, message, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert M.main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err, err
+
+
+def test_cli_rigid_writes_no_friction(tmp_path):
+    out = tmp_path / "rigid.xml"
+    assert M.main(["-o", str(out), "--rigid"]) == 0
+    assert "frictionloss" not in out.read_text() and "Rigid body only" in out.read_text()
+
+
+def test_render_offscreen_or_skip_cleanly(tmp_path):
+    """The picture needs an OpenGL backend (EGL or OSMesa); without one this test is skipped — the dynamics
+    tests above never depend on it. Run in a subprocess: MUJOCO_GL is read when mujoco is imported."""
+    out = tmp_path / "mujoco.png"
+    reasons = []
+    for gl in ("egl", "osmesa"):
+        env = dict(os.environ, MUJOCO_GL=gl)
+        p = subprocess.run([sys.executable, "-m", "dvrk_model.mjcf", "--render", str(out)], env=env,
+                           capture_output=True, text=True, timeout=300)
+        if p.returncode == 0:
+            break
+        reasons.append(f"{gl}: {p.stderr.strip()[-200:]}")
+    else:
+        pytest.skip("no OpenGL backend for MuJoCo's offscreen rendering: " + "; ".join(reasons))
+    data = out.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
+    import matplotlib.image as mpimg
+
+    img = mpimg.imread(out)
+    assert img.shape[0] > 300 and img[..., :3].std() > 0.05           # not blank
