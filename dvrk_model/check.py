@@ -438,8 +438,9 @@ def _X() -> np.ndarray:
 
 
 def run_checks(arm: PSM | None = None, urdf_xml: str | None = None, samples: int = DEFAULT_SAMPLES,
-               seed: int = 0, progress: bool = False, names: str = "dvrk") -> list[CheckRow]:
-    """Every row: SPEC identities, Pinocchio (two readings), friction, yourdfpy and the generated code.
+               seed: int = 0, progress: bool = False, names: str = "dvrk", mjcf_xml: str | None = None) -> list[CheckRow]:
+    """Every row: SPEC identities, Pinocchio (two readings), friction, yourdfpy, the generated code and,
+    when MuJoCo is installed, the MJCF in MuJoCo (``mjcf_xml``, default :func:`dvrk_model.mjcf.mjcf_string`).
 
     ``urdf_xml`` defaults to :func:`~dvrk_model.urdf.urdf_string` of ``arm`` with joint names
     ``names``; a given URDF is first checked by :func:`inspect_urdf` (raises :class:`UrdfError`).
@@ -451,7 +452,37 @@ def run_checks(arm: PSM | None = None, urdf_xml: str | None = None, samples: int
     inspect_urdf(urdf_xml, ne)
     states = sample_states(ne, samples, seed)
     return (spec_rows(ne, states) + pinocchio_rows(ne, urdf_xml, states, progress) + friction_rows(ne, states)
-            + yourdfpy_rows(ne, urdf_xml, states, progress) + generated_rows(ne, states))
+            + yourdfpy_rows(ne, urdf_xml, states, progress) + generated_rows(ne, states)
+            + mujoco_rows(ne, states, mjcf_xml))
+
+
+def mujoco_available() -> bool:
+    """True if MuJoCo (the ``sim`` extra) is installed."""
+    import importlib.util
+
+    return importlib.util.find_spec("mujoco") is not None
+
+
+def mujoco_rows(arm: PSM, states: States, mjcf_xml: str | None = None) -> list[CheckRow]:
+    """MuJoCo's reading of the MJCF (:mod:`dvrk_model.mjcf`) against the model; none without MuJoCo."""
+    if not mujoco_available():
+        return []
+    from .mjcf import mujoco_rows as rows
+
+    return rows(arm, states, mjcf_xml)
+
+
+def known_limitation_rows(arm: PSM, urdf_xml: str | None = None, samples: int = DEFAULT_SAMPLES,
+                          seed: int = 0) -> list[CheckRow]:
+    """MuJoCo's own reading of the URDF (soft mimic equalities): rows EXPECTED to fail, reported apart
+    and not counted in the exit code — the MJCF is the answer (README "Simulating in MuJoCo")."""
+    if not mujoco_available():
+        return []
+    from .mjcf import mujoco_urdf_rows
+
+    ne = hand_written(arm)
+    urdf_xml = urdf_string(ne) if urdf_xml is None else urdf_xml
+    return mujoco_urdf_rows(ne, urdf_xml, sample_states(ne, samples, seed))
 
 
 def hand_written(arm: PSM) -> PSM:
@@ -527,6 +558,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="joint names of the generated URDF: dvrk (yaw, pitch, insertion; default) or outer")
     parser.add_argument("--urdf", metavar="PATH", help="check this URDF file (default: generate it from the model)")
     parser.add_argument("--params", metavar="FILE", help="parameter file (TOML/JSON) of the model; default SPEC §11")
+    parser.add_argument("--mjcf", metavar="PATH", help="check this MJCF file in MuJoCo (default: generate it)")
     parser.add_argument("--json", action="store_true", help="print the rows as JSON instead of a table")
     parser.add_argument("--robot", metavar="NAME", help="instead, run dvrk_model.robots' checks for robot NAME")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -536,10 +568,11 @@ def main(argv: list[str] | None = None) -> int:
         return int(exc.code or 0)
     progress = not args.quiet and sys.stderr.isatty()
     skipped: dict[str, str] = {}
+    limitations: list[CheckRow] = []
     try:
         if args.robot is not None:
-            if args.urdf or args.params or args.bodies:
-                raise ValueError("--robot cannot be combined with --urdf, --params or --bodies")
+            if args.urdf or args.params or args.bodies or args.mjcf:
+                raise ValueError("--robot cannot be combined with --urdf, --params, --bodies or --mjcf")
             rows = _robot_rows(args.robot, args.samples, args.seed)
             title = f"dvrk_model.check --robot {args.robot}: {args.samples} random states, seed {args.seed}"
             meta: dict[str, Any] = {"robot": args.robot}
@@ -553,10 +586,15 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 arm = PSM(bodies=args.bodies or "dvrk", backend="newton-euler")
             urdf_xml = _read_urdf(args.urdf) if args.urdf else None
-            rows = run_checks(arm, urdf_xml, args.samples, args.seed, progress, names=args.names)
+            mjcf_xml = _read_urdf(args.mjcf) if args.mjcf else None
+            rows = run_checks(arm, urdf_xml, args.samples, args.seed, progress, names=args.names, mjcf_xml=mjcf_xml)
             reason = generated_unavailable(arm)
             if reason:
                 skipped["generated code"] = reason
+            if not mujoco_available():
+                skipped["MuJoCo"] = "mujoco is not installed: pip install 'dvrk-model[sim]'"
+            else:
+                limitations = known_limitation_rows(arm, urdf_xml, args.samples, args.seed)
             source = args.urdf or "URDF generated from the model"
             title = (f"dvrk_model.check: {source} vs model ({args.params or 'default parameters'}, "
                      f"{arm.body_set} bodies, n = {arm.n}); home + {args.samples} random states, seed {args.seed}")
@@ -565,11 +603,17 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{parser.prog}: error: {exc}", file=sys.stderr)
         return 2
     if args.json:
-        print(rows_to_json(rows, samples=args.samples, seed=args.seed, skipped=skipped, **meta))
+        print(rows_to_json(rows, samples=args.samples, seed=args.seed, skipped=skipped, **meta,
+                           known_limitations=[{"name": r.name, "error": r.error, "tolerance": r.tolerance,
+                                               "passed": r.passed} for r in limitations]))
     else:
         print(format_table(rows, title))
         for what, reason in skipped.items():
             print(f"skipped: {what} rows ({reason})")
+        if limitations:
+            print()
+            print(format_table(limitations, "Known limitation (not counted): MuJoCo's own reading of the URDF "
+                                            "(soft mimic equalities; use mjcf/psm.xml)"))
     return 0 if all_passed(rows) else 1
 
 

@@ -52,9 +52,10 @@ import os
 import sys
 import time
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -64,9 +65,24 @@ from .model import ACTUATED, EFFORT_UNITS, N_ACTUATED, UNITS, psm_bodies
 from .newton_euler import N_BODY_PARAMETERS
 from .psm import ACTUATION_TERMS
 
-__all__ = ["TREE", "FORMAT", "GEOMETRY_NAMES", "G0_NAMES", "parameter_names", "parameter_units", "symbol_name",
-           "params_of", "GeneratedDynamics", "generate", "main", "GENERATED_DIR", "GENERATED_FILES",
-           "compiled_status", "default_threads", "MIN_BATCH_PER_THREAD"]
+__all__ = [
+    "FORMAT",
+    "G0_NAMES",
+    "GENERATED_DIR",
+    "GENERATED_FILES",
+    "GEOMETRY_NAMES",
+    "MIN_BATCH_PER_THREAD",
+    "TREE",
+    "GeneratedDynamics",
+    "compiled_status",
+    "default_threads",
+    "generate",
+    "main",
+    "parameter_names",
+    "parameter_units",
+    "params_of",
+    "symbol_name",
+]
 
 #: The body set the committed code is generated for (:func:`dvrk_model.model.psm_bodies`).
 TREE = "dvrk"
@@ -315,14 +331,17 @@ class GeneratedDynamics:
 
     def _batch(self, name: str, shape: tuple[int, ...], states: Sequence[Any]) -> np.ndarray:
         xs = [np.asarray(s, dtype=float) for s in states]
-        batch = np.broadcast_shapes(*[x.shape[:-1] for x in xs])
+        shapes = [x.shape[:-1] for x in xs]
+        batch = shapes[0] if all(b == shapes[0] for b in shapes) else np.broadcast_shapes(*shapes)
         size = math.prod(batch)
         flat = []
-        for x in xs:
-            if x.ndim == 1:
-                flat.append(np.ascontiguousarray(x).reshape(1, x.shape[-1]))   # one state for all: step 0
+        for x, b in zip(xs, shapes):
+            if x.ndim == 1:                                                   # one state for all: step 0
+                flat.append(np.ascontiguousarray(x).reshape(1, N_ACTUATED))
+            elif b == batch:
+                flat.append(np.ascontiguousarray(x).reshape(size, N_ACTUATED))
             else:
-                flat.append(np.ascontiguousarray(np.broadcast_to(x, batch + x.shape[-1:])).reshape(size, x.shape[-1]))
+                flat.append(np.ascontiguousarray(np.broadcast_to(x, batch + (N_ACTUATED,))).reshape(size, N_ACTUATED))
         out = np.empty((size, math.prod(shape)))
         bad = getattr(self._ext, name + "_batch")(out, *flat)
         if bad:
@@ -912,8 +931,8 @@ def _c_kernel(code: _Code, s: Any) -> str:
         lines += ["    (void)p;", "    k[0] = 0.0;"]
     lines += ["}", "",
               f"/* {k.name}: one state */",
-              f"static int psm_{k.name}_eval({', '.join(f'const double {a}[PSM_NQ]' for a in k.args)}, "
-              f"const double k[{nk}], double {out}[{_c_size(k)}])", "{"]
+              (f"static int psm_{k.name}_eval({', '.join(f'const double {a}[PSM_NQ]' for a in k.args)}, "
+              f"const double k[{nk}], double {out}[{_c_size(k)}])"), "{"]
     for a in k.args:
         used = [(i, x) for i, x in enumerate(states[a]) if x in code.used]
         for i, x in used:
@@ -1451,10 +1470,10 @@ def _ext_source(codes: Sequence[_Code], source_sha: str) -> str:
             "    return out;", "}", "",
             f"static PyObject *K_{name}_batch(Kernels *self, PyObject *const *args, Py_ssize_t nargs)", "{",
             f'    return call_batch(self, {i}, {na}, {size}, args, nargs, "{name}");', "}", ""]
-        methods += [f'    {{"{name}", (PyCFunction)(void (*)(void))K_{name}, METH_FASTCALL, '
-                    f'"{_ascii(k.doc)} One state (None if not one finite state)."}},',
-                    f'    {{"{name}_batch", (PyCFunction)(void (*)(void))K_{name}_batch, METH_FASTCALL, '
-                    f'"{name} on a batch: (out, states...)."}},']
+        methods += [(f'    {{"{name}", (PyCFunction)(void (*)(void))K_{name}, METH_FASTCALL, '
+                    f'"{_ascii(k.doc)} One state (None if not one finite state)."}},'),
+                    (f'    {{"{name}_batch", (PyCFunction)(void (*)(void))K_{name}_batch, METH_FASTCALL, '
+                    f'"{name} on a batch: (out, states...)."}},')]
     head = (_EXT_HEAD.replace("KERNEL_CONSTANTS", "\n".join(consts)).replace("KERNEL_CASES", "\n".join(cases))
             .replace("MIN_BATCH_DEFAULT", str(MIN_BATCH_PER_THREAD)))
     head = head.replace('#include "psm_dynamics.c"\n',

@@ -1,13 +1,16 @@
-"""A drawing of the PSM (without wrist) at a configuration q̄: DH frames, parallelogram, RCM, tool axis.
+"""A drawing of the PSM (without wrist) at a configuration q̄: every body of its tree, DH frames, RCM, tool axis.
 
-Source: SPEC.md §2–§5. Every point comes from :meth:`dvrk_model.PSM.frames`
-(``T_0^i``, i = 0…5, in frame 0, metres): P0 = O0 is the remote centre of
-motion (RCM), P1…P4 are the origins of frames 1…4, and the tool tip is O5 =
-P4 + d5 z4. The serial links P0–P1–P2–P3–P4–tip are drawn solid; the side
-P3–P0 that closes the parallelogram P0 P1 P2 P3 (it is not a body of the serial
-model: the RCM constraint of SPEC §4 stands for it) is dashed; the tool axis
-(the line of z4 = z5, which passes through the RCM) is dash-dotted. Each DH
-frame is a triad x (red), y (green), z (blue).
+Source: SPEC.md §2–§5, §12. Every point comes from :meth:`dvrk_model.PSM.body_frames`
+(frame 0 and the DH frame of each body of ``arm.bodies``, in frame 0, metres): P0 = O0 is
+the remote centre of motion (RCM). Body k is drawn as its DH row, from its parent's frame
+origin along the parent's z by ``d_k`` and then along its own x by ``a_k`` to its own frame
+origin (a straight segment when one of the two is zero), solid, in its own colour
+(:func:`body_colors`, in the order of the body list), labelled with its name, joint type and
+coupling. On the notes' chain (the first five bodies) P1…P4 are the origins of frames 1…4 and
+the tool tip is O5 = P4 + d5 z4; the side P3–P0 that closes the parallelogram P0 P1 P2 P3 (no
+body of the notes' chain: the RCM constraint of SPEC §4 stands for it) is dashed; the tool
+axis (the line of z4 = z5, which passes through the RCM) is dash-dotted. Each frame is a
+triad x (red), y (green), z (blue), numbered as in ``body_frames``.
 
 Views: ``3d`` (perspective), ``side`` (orthographic, on the parallelogram's
 plane: the one spanned by z0 and x0 turned by q̄1 about z0, so the
@@ -18,7 +21,7 @@ default ``g0 = (−9.81, 0, 0)``, up is +x0).
 
 Command line::
 
-    python -m dvrk_model.draw --qbar 0.5 -0.4 0.12 -o arm.png --view 3d side
+    python -m dvrk_model.draw --qbar 0.5 -0.4 0.12 -o arm.png --view 3d side [--bodies notes]
 
 This module also holds the small plotting helpers :mod:`dvrk_model.simulate`
 uses: :func:`new_figure` (a headless Agg figure, no pyplot state),
@@ -36,14 +39,18 @@ import numpy as np
 from ._cli import OneLineParser, finite_float, positive_float
 from ._io import atomic_open
 from ._validate import as_float_array
-from .psm import PSM, Geometry
+from .model import ACTUATED, BODY_SETS, N_ACTUATED, N_CHAIN, TOOL_BODY, UNITS, Body
+from .psm import DEFAULT_G0, PSM, Geometry
 
-__all__ = ["VIEWS", "draw_arm", "new_figure", "save_figure", "main"]
+__all__ = ["VIEWS", "PALETTE", "body_colors", "body_label", "draw_arm", "new_figure", "save_figure", "main"]
 
 VIEWS = ("3d", "side", "xz", "xy", "yz")
 _AXIS = {"x": 0, "y": 1, "z": 2}
 _TRIAD_COLORS = ("tab:red", "tab:green", "tab:blue")
-_LINK_COLORS = ("0.25", "tab:purple", "tab:brown", "tab:olive", "tab:cyan")
+#: Body colours, taken in the order of the body list (cycled); none is a triad colour.
+PALETTE = ("0.25", "tab:purple", "tab:brown", "tab:olive", "tab:cyan", "tab:pink", "tab:orange", "goldenrod",
+           "teal", "slateblue")
+_LEGEND_COLUMNS = 4
 
 
 # ---------------------------------------------------------------------------------------------
@@ -109,18 +116,39 @@ def _plane(view: str, qbar: np.ndarray, g0: np.ndarray) -> tuple[np.ndarray, np.
     return b, v, f"{b_lab} [m]", f"{v_lab} [m]"
 
 
+def body_colors(bodies: Sequence[Body]) -> tuple[str, ...]:
+    """One matplotlib colour per body, in the order of ``bodies`` (:data:`PALETTE`, cycled)."""
+    return tuple(PALETTE[k % len(PALETTE)] for k in range(len(bodies)))
+
+
+def body_label(bodies: Sequence[Body], k: int) -> str:
+    """Legend text of body ``k``: name, joint type and coupling, e.g. ``"pitch_top (R, −pitch)"``."""
+    b = bodies[k]
+    terms = [("+" if c > 0 else "−") + ("" if abs(c) == 1 else f"{abs(c):g}·") + ACTUATED[j]
+             for j, c in enumerate(b.coupling) if c != 0]
+    return f"{b.name} ({b.joint}, {' '.join(terms) if terms else 'fixed'})"
+
+
 def _points(psm: PSM, qbar: np.ndarray) -> dict[str, Any]:
-    F = psm.frames(qbar)
+    """Frames, their origins and each body's drawn polyline (parent origin, DH elbow, own origin)."""
+    F = psm.body_frames(qbar)
     O = F[:, :3, 3]
-    z4 = F[4, :3, 2]
-    return {"frames": F, "O": O, "z4": z4, "rcm": psm.rcm(qbar)}
+    rows = psm.dh_rows(qbar)                                   # (n, 4): d, θ, a, α
+    paths = []
+    for k, b in enumerate(psm.bodies):
+        p = b.parent + 1                                       # index of the parent's frame
+        paths.append(np.array([O[p], O[p] + rows[k, 0] * F[p, :3, 2], O[k + 1]]))
+    holder = psm.bodies[TOOL_BODY].parent                      # the body whose frame is P4
+    closing = psm.bodies[holder].parent                        # ... and P3
+    return {"frames": F, "O": O, "paths": paths, "tip": O[TOOL_BODY + 1], "P4": O[holder + 1],
+            "P3": O[closing + 1], "z4": F[TOOL_BODY + 1, :3, 2], "rcm": psm.rcm(qbar)}
 
 
 def _draw_on(ax: Any, psm: PSM, qbar: np.ndarray, view: str, triad: float, elev: float, azim: float) -> None:
     from matplotlib.ticker import MaxNLocator
 
     P = _points(psm, qbar)
-    O, F, z4 = P["O"], P["frames"], P["z4"]
+    O, F, z4, P4, tip = P["O"], P["frames"], P["z4"], P["P4"], P["tip"]
     is3d = view == "3d"
     if is3d:
         proj = lambda pts: tuple(np.atleast_2d(pts).T)               # noqa: E731
@@ -136,24 +164,24 @@ def _draw_on(ax: Any, psm: PSM, qbar: np.ndarray, view: str, triad: float, elev:
         ax.text(*[c[0] for c in proj(p)], s, **kw)
 
     # tool axis: the line of z4 through P4, the RCM and the tip, a little beyond both ends
-    reach = max(np.linalg.norm(O[5] - O[4]), psm.geometry.b * np.cos(psm.geometry.gamma)) + 0.06
-    line([O[4] - 0.04 * z4, O[4] + reach * z4], color="k", lw=0.9, ls="-.", label="tool axis (z4 = z5)")
-    # serial links and the closing side of the parallelogram
-    names = ("link 1 (yaw) P0–P1", "link 2 P1–P2 (b)", "link 3 P2–P3 (e)", "link 4 P3–P4 (b sin γ)",
-             "insertion P4–tip (d5)")
-    for i in range(5):
-        line([O[i], O[i + 1]], color=_LINK_COLORS[i], lw=3.0, solid_capstyle="round", label=names[i])
-    line([O[3], O[0]], color="tab:gray", lw=2.0, ls="--", label="closing side P3–P0 (constraint)")
-    line([O[4], O[0]], color="tab:gray", lw=1.0, ls=":", label="P4–P0 (b cos γ)")
+    reach = max(float(np.max((O - P4) @ z4)), psm.geometry.b * np.cos(psm.geometry.gamma)) + 0.06
+    line([P4 - 0.04 * z4, P4 + reach * z4], color="k", lw=0.9, ls="-.", label="tool axis (z4 = z5)")
+    # every body, in the order of the body list; the notes' chain drawn heavier
+    colors = body_colors(psm.bodies)
+    for k, path in enumerate(P["paths"]):
+        line(path, color=colors[k], lw=3.0 if k < N_CHAIN else 2.2, solid_capstyle="round",
+             label=body_label(psm.bodies, k))
+    line([P["P3"], O[0]], color="tab:gray", lw=2.0, ls="--", label="closing side P3–P0 (constraint)")
+    line([P4, O[0]], color="tab:gray", lw=1.0, ls=":", label="P4–P0 (b cos γ)")
     # joints, RCM, tip
-    ax.plot(*proj(O[1:5]), "o", color="k", ms=5)
+    ax.plot(*proj(np.delete(O[1:], TOOL_BODY, axis=0)), "o", color="k", ms=4)
     ax.plot(*proj(P["rcm"]), "*", color="tab:red", ms=16, label="RCM (P0)", zorder=5)
-    ax.plot(*proj(O[5]), "v", color="k", ms=7, label="tool tip (O5)")
-    for i in range(1, 5):
+    ax.plot(*proj(tip), "v", color="k", ms=7, label=f"tool tip (O{TOOL_BODY + 1})")
+    for i in range(1, TOOL_BODY + 1):
         text(O[i], f"  P{i}", fontsize=9)
     text(O[0], "  RCM", fontsize=9, color="tab:red")
-    # DH frame triads
-    for i in range(6):
+    # frame triads: frame 0 and every body's DH frame
+    for i in range(O.shape[0]):
         for k in range(3):
             line([O[i], O[i] + triad * F[i, :3, k]], color=_TRIAD_COLORS[k], lw=1.4)
         text(O[i] + triad * (F[i, :3, 0] + F[i, :3, 1] + F[i, :3, 2]) / 2.5, f"{i}", fontsize=8, color="0.3")
@@ -169,7 +197,7 @@ def _draw_on(ax: Any, psm: PSM, qbar: np.ndarray, view: str, triad: float, elev:
                         arrowprops={"arrowstyle": "-|>", "color": "tab:gray", "lw": 2})
         text(start + arrow, " g", fontsize=10, color="tab:gray")
 
-    pts = np.vstack([O, O[4] + reach * z4, O[4] - 0.04 * z4] + ([start, start + arrow] if np.any(g) else []))
+    pts = np.vstack([O, P4 + reach * z4, P4 - 0.04 * z4] + ([start, start + arrow] if np.any(g) else []))
     if is3d:
         up, flip = _up_axis(psm.g0)
         lo, hi = pts.min(0) - 0.04, pts.max(0) + 0.04
@@ -197,11 +225,12 @@ def _draw_on(ax: Any, psm: PSM, qbar: np.ndarray, view: str, triad: float, elev:
 
 def draw_arm(psm: PSM, qbar: Any, *, views: Sequence[str] = ("3d",), triad: float = 0.05,
              elev: float = 20.0, azim: float = 35.0, title: str | None = None) -> Any:
-    """A figure of ``psm`` at ``qbar`` (3,) [rad, rad, m], one panel per view in :data:`VIEWS`.
+    """A figure of ``psm`` at ``qbar`` (N_ACTUATED,) [rad, rad, m], one panel per view in :data:`VIEWS`.
 
-    Returns the matplotlib ``Figure`` (write it with :func:`save_figure`). ``triad``
-    is the length of the drawn frame axes [m]; ``elev``, ``azim`` [deg] set the 3d
-    camera (about the vertical axis, the one along gravity).
+    Every body of ``psm.bodies`` is drawn (see the module docstring). Returns the matplotlib
+    ``Figure`` (write it with :func:`save_figure`). ``triad`` is the length of the drawn frame
+    axes [m]; ``elev``, ``azim`` [deg] set the 3d camera (about the vertical axis, the one along
+    gravity).
 
     >>> fig = draw_arm(PSM(), [0.2, -0.3, 0.1], views=("3d", "side"))
     >>> len(fig.axes)
@@ -213,7 +242,7 @@ def draw_arm(psm: PSM, qbar: Any, *, views: Sequence[str] = ("3d",), triad: floa
     """
     if not isinstance(psm, PSM):
         raise ValueError(f"psm must be a dvrk_model.PSM; got {type(psm).__name__}")
-    qbar = as_float_array("qbar", qbar, (3,))
+    qbar = as_float_array("qbar", qbar, (N_ACTUATED,))
     views = list(views)
     if not views or any(v not in VIEWS for v in views):
         raise ValueError(f"views must be among {', '.join(VIEWS)}; got {views}")
@@ -224,9 +253,10 @@ def draw_arm(psm: PSM, qbar: Any, *, views: Sequence[str] = ("3d",), triad: floa
         ax = fig.add_subplot(1, len(views), k + 1, projection="3d" if view == "3d" else None)
         _draw_on(ax, psm, qbar, view, triad, elev, azim)
     handles, labels = fig.axes[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside lower center", ncol=min(5, len(labels)), fontsize=8)
+    fig.legend(handles, labels, loc="outside lower center", ncol=min(_LEGEND_COLUMNS, len(labels)), fontsize=8)
     g = psm.geometry
-    head = title or (f"PSM at q̄ = ({qbar[0]:.3g} rad, {qbar[1]:.3g} rad, {qbar[2]:.3g} m);  "
+    at = ", ".join(f"{x:.3g} {u}" for x, u in zip(qbar, UNITS))
+    head = title or (f"PSM ({psm.body_set} bodies: {psm.n}) at q̄ = ({at});  "
                      f"b = {g.b:g} m, e = {g.e:g} m, σ = {g.sigma:g}, γ = {g.gamma:g} rad")
     if not psm.within_limits(qbar):
         bad = [n for n, x, lo, hi in zip(psm.limits.names, qbar, psm.limits.lower, psm.limits.upper)
@@ -242,22 +272,31 @@ def draw_arm(psm: PSM, qbar: Any, *, views: Sequence[str] = ("3d",), triad: floa
 def main(argv: list[str] | None = None) -> int:
     """``python -m dvrk_model.draw --qbar Q1 Q2 Q3 -o arm.png [--view 3d xz]``; exit 2 on bad arguments."""
     p = OneLineParser(prog="python -m dvrk_model.draw",
-                      description="Draw the PSM (without wrist) at q̄: DH frames, parallelogram, RCM, tool axis.")
-    p.add_argument("--qbar", type=finite_float, nargs=3, default=[0.0, 0.0, 0.1], metavar=("Q1", "Q2", "Q3"),
-                   help="yaw [rad], pitch [rad], insertion past the RCM [m] (default 0 0 0.1)")
+                      description="Draw the PSM (without wrist) at q̄: every body, DH frames, parallelogram, RCM, "
+                                  "tool axis.")
+    default_q = [0.1 if u == "m" else 0.0 for u in UNITS]
+    p.add_argument("--qbar", type=finite_float, nargs=N_ACTUATED, default=default_q,
+                   metavar=tuple(f"Q{j + 1}" for j in range(N_ACTUATED)),
+                   help=", ".join(f"{n} [{u}]" for n, u in zip(ACTUATED, UNITS))
+                        + f" (insertion past the RCM; default {' '.join(f'{x:g}' for x in default_q)})")
     p.add_argument("-o", "--output", required=True, help="image file (.png, .pdf, .svg)")
     p.add_argument("--view", nargs="+", choices=VIEWS, default=["3d"], help="one panel per view (default 3d)")
+    p.add_argument("--bodies", choices=BODY_SETS, default="dvrk",
+                   help="dvrk: the real mechanism's bodies (default); notes: the notes' 5-link chain")
     p.add_argument("--geometry", type=finite_float, nargs=4, default=None, metavar=("B", "E", "SIGMA", "GAMMA"),
                    help="arm geometry [m, m, rad, rad] (default: SPEC §11)")
     p.add_argument("--g0", type=finite_float, nargs=3, default=None, metavar=("GX", "GY", "GZ"),
-                   help="gravity in frame 0 [m/s²], sets which way is down (default -9.81 0 0)")
+                   help="gravity in frame 0 [m/s²], sets which way is down (default "
+                        f"{' '.join(f'{x:g}' for x in DEFAULT_G0)})")
     p.add_argument("--triad", type=positive_float, default=0.05, help="length of the frame axes [m] (default 0.05)")
     p.add_argument("--elev", type=finite_float, default=20.0, help="3d camera elevation [deg] (default 20)")
     p.add_argument("--azim", type=finite_float, default=35.0, help="3d camera azimuth [deg] (default 35)")
     args = p.parse_args(argv)
     try:
         geometry = Geometry(*args.geometry) if args.geometry else Geometry()
-        psm = PSM(geometry, g0=args.g0 if args.g0 is not None else (-9.81, 0.0, 0.0))
+        # no dynamics are drawn: the hand-written evaluator needs nothing generated
+        psm = PSM(geometry, g0=DEFAULT_G0 if args.g0 is None else args.g0, bodies=args.bodies,
+                  backend="newton-euler")
         fig = draw_arm(psm, args.qbar, views=args.view, triad=args.triad, elev=args.elev, azim=args.azim)
         save_figure(fig, args.output)
     except (ValueError, OSError) as exc:

@@ -384,7 +384,8 @@ class Processing:
                 f"{par}; {self.edge} samples dropped at each end; tool {self.tool}")
 
     def as_dict(self) -> dict[str, Any]:
-        return {"order": int(self.order), "cutoff_hz": self.cutoff, "edge": int(self.edge),
+        return {"order": int(self.order), "cutoff_hz": "none" if self.cutoff is None else self.cutoff,
+                "edge": int(self.edge),
                 "velocity": self.velocity, "tool": self.tool, "regressor_filter": bool(self.regressor_filter)}
 
 
@@ -1252,9 +1253,9 @@ def plot_excitation(path: str | Path, exc: Excitation, rate: float = WPI_RATE, t
 
 # ---- parameter files ------------------------------------------------------------------------------
 def provenance(rec: Recording, fit: Fit, options: Processing, terms: Sequence[str], *, source: str = "",
-               held_out: int = 0) -> dict[str, Any]:
+               held_out: int = 0, command: str = "python -m dvrk_model.identify fit") -> dict[str, Any]:
     """What a parameter file records about how it was identified (never the data itself):
-    the recording's file name, ``source`` (where it comes from), method, options, date."""
+    the recording's file name, ``source`` (where it comes from), method, options, date, ``command``."""
     from . import __version__
 
     return {
@@ -1263,26 +1264,15 @@ def provenance(rec: Recording, fit: Fit, options: Processing, terms: Sequence[st
         "terms": list(terms), "processing": options.as_dict(),
         "pseudo_inertia_eps": PSEUDO_INERTIA_EPS, "regularization": SDP_REGULARIZATION,
         "base_parameters": int(fit.base.rank), "fit_errors": [float(e) for e in fit.errors],
-        "date": date.today().isoformat(), "software": f"dvrk_model {__version__} (python -m dvrk_model.identify)",
+        "date": date.today().isoformat(), "software": f"dvrk_model {__version__}", "command": command,
     }
 
 
-def save_identified(path: str | Path, arm: PSM, description: str, prov: dict[str, Any],
-                    inputs: Sequence[Any] = ()) -> Path:
-    """Write ``arm`` as a parameter file (:func:`dvrk_model.params.save_params`) with its provenance."""
-    import inspect
+def save_identified(path: str | Path, arm: PSM, description: str, prov: dict[str, Any]) -> Path:
+    """Write ``arm`` as a parameter file (:func:`dvrk_model.params.save_params`) with its ``[provenance]``."""
+    from .params import save_params
 
-    from . import params
-
-    sig = inspect.signature(params.save_params)
-    kw: dict[str, Any] = {}
-    if "provenance" in sig.parameters:
-        kw["provenance"] = prov
-    else:   # a format without a provenance table: keep it in the description
-        description = f"{description} [provenance: {json.dumps(prov, ensure_ascii=False, sort_keys=True)}]"
-    if "inputs" in sig.parameters:
-        kw["inputs"] = inputs
-    return params.save_params(path, arm, description, **kw)
+    return save_params(path, arm, description, provenance=prov)
 
 
 # ---- command line ---------------------------------------------------------------------------------
@@ -1444,10 +1434,11 @@ def _cmd_fit(args: argparse.Namespace) -> int:
         file_fit = _sdp_unweighted(arm, train, args.terms, fit.base)
     identified = file_fit.arm(arm)
     file_errors = relative_errors(samples.tau, predict_samples(identified, samples))
-    prov = provenance(rec, fit, options, args.terms, source=args.source, held_out=args.hold_out)
+    prov = provenance(rec, fit, options, args.terms, source=args.source, held_out=args.hold_out,
+                      command=f"python -m dvrk_model.identify fit --method {args.method}")
     desc = (f"identified from {Path(args.data).name} by python -m dvrk_model.identify fit --method {args.method}"
             + ("" if fit.method == "sdp" else " (standard parameters: the physically consistent ones nearest the fit)"))
-    save_identified(args.output, identified, desc, prov, inputs)
+    save_identified(args.output, identified, desc, prov)
     if args.plot:          # files first: a closed stdout (`| head`) must not lose them
         plot_fit(args.plot, samples, dvrk.efforts_to_dvrk(samples.tau),
                  dvrk.efforts_to_dvrk(predict_samples(identified, samples)), n_fit if args.hold_out else None,

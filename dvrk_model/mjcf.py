@@ -34,8 +34,8 @@ formulation                                                qacc rel. max  couple
 URDF read by MuJoCo (solref 0.02, solimp 0.9/0.95)          7 (3.5)        390 rad/s²       0.11 rad
 URDF, stiffest (solref 0.004 = 2·timestep, solimp 0.9999)   16 (9.2)       2.4 rad/s²       4e-5 rad
 URDF, stiffest, solver tolerance 1e-12, 1000 iterations     16 (9.2)       2.4 rad/s²       4e-5 rad
-MJCF ``coupled``: polar tree + equalities, MuJoCo defaults  0.094 (0.042)  9.9 rad/s²       2e-5 rad
-MJCF ``coupled``, stiffest (:data:`EQUALITY_SOLREF`/…IMP)   1e-4 (4e-5)    0.01 rad/s²      8e-10 rad
+MJCF ``coupled``: polar tree + equalities, MuJoCo defaults  0.11 (0.047)   9.9 rad/s²       3e-5 rad
+MJCF ``coupled``, stiffest (:data:`EQUALITY_SOLREF`/…IMP)   1.2e-4 (5e-5)  0.01 rad/s²      9e-10 rad
 MJCF ``folded`` (default)                                   3e-14 (1e-14)  — (none)         0 (none)
 =========================================================  =============  ===============  ==============
 
@@ -68,8 +68,9 @@ motion (its DH frame on 25 poses) with the carriers' and places it as one of:
   follows another (pitch_bottom and pitch_top translate with the parallelogram): its mass
   distribution turning with the yaw carrier plus its mass as a point on the pitch carrier.
   T splits so only when the cross term ``a · (ω × h̃)`` vanishes (``a`` the point's
-  velocity, ``h̃`` the first moment about it), i.e. the body's CoM lies in the plane of the
-  yaw axis and its link line — true of the default cylinders, verified numerically;
+  velocity, ``h̃`` the first moment about it), i.e. the body's CoM lies in the plane through
+  its link line and the pitch axis (no offset across the link within the parallelogram's
+  plane) — true of the default cylinders, verified numerically;
 - ``coupled``: anything else keeps its own joint on a carrier, held by a joint equality
   (``polycoef``, :data:`EQUALITY_SOLREF`, :data:`EQUALITY_SOLIMP`), like the URDF's mimic.
 
@@ -77,12 +78,13 @@ Every MuJoCo body is a real mass distribution (a body moved, mirrored, or a poin
 the total mass is larger than the arm's (a translating link counts twice), which changes
 no joint dynamics. Folding is exact for the default arm (the committed ``mjcf/psm.xml``)
 and for any arm with σ = 0 whose translating links have no first moment across their
-link line. The first moment ``m c_y`` of pitch_bottom plus pitch_top (their frames) is a
-base parameter of its own (rank +1 in the regressor) that gives B̄₁₁ a term in cos q̄₂;
+link line in the parallelogram's plane. That first moment, ``m c_y`` of pitch_bottom plus
+pitch_top (their frames), is a base parameter of its own (rank +1 in the regressor) that
+gives B̄₁₁ a term in cos q̄₂;
 no body turning about axes through the yaw axis produces it, and with σ ≠ 0 pitch_back
 turns about a point off the yaw axis. Such arms (e.g. identified parameters) fall back to
-``coupled`` for those bodies (stated on stderr): measured 9e-5 relative with σ = 0.0568,
-2e-3 with random inertials.
+``coupled`` for those bodies (stated on stderr; a coupled body that moves with another is
+welded to it): measured 1e-4 relative with σ = 0.0568, 2e-3 with random inertials.
 
 Friction and rotor inertia
 --------------------------
@@ -100,10 +102,10 @@ force up to f_c (leaving a creep of ``1 − d`` of the free acceleration) where 
 only once saturated, i.e. away from zero velocity: below about ``(|a₀| + f_c A)/b`` (a₀ the
 free acceleration) it acts as a stiff damper with a smaller force. This MJCF sets
 ``solreffriction``/``solimpfriction`` to the stiffest values (:data:`FRICTION_SOLREF`,
-d = 0.9999, b = 500 s⁻¹): measured on this arm the band is ≲ 0.15 rad/s (yaw), 0.06 rad/s
-(pitch), 0.004 m/s (insertion); MuJoCo's default (0.02 s, d = 0.9) gives 0.7 rad/s.
-Where saturated the qacc agrees to 2e-14 (:func:`mujoco_rows`). Coulomb friction stays
-out of the URDF route's comparison.
+d = 0.9999, b = 500 s⁻¹): measured on this arm with f_c = (0.1 N·m, 0.15 N·m, 0.5 N) the band is
+≲ 0.15 rad/s (yaw), 0.06 rad/s (pitch), 0.004 m/s (insertion); MuJoCo's default (0.02 s,
+d = 0.9) gives 0.7 rad/s for yaw. Where saturated the qacc agrees to 2e-14
+(:func:`mujoco_rows`); the URDF route is compared rigid.
 
 Simulation
 ----------
@@ -140,7 +142,7 @@ from __future__ import annotations
 import math
 import sys
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -150,14 +152,15 @@ from ._cli import OneLineParser
 from ._io import atomic_write_text
 from .dh import frame_jacobian
 from .dvrk import SIGNS, X, affine_map, tool_length_of
-from .links import LinkInertial
 from .model import ACTUATED, N_ACTUATED, STAGE_RANGE, TOOL_BODY
 from .psm import POLAR_CHAIN, PSM
 
 __all__ = [
     "Part", "CoupledJoint", "Folding", "fold", "FORMULATIONS", "mjcf_string", "write_mjcf", "main",
+    "MujocoArm", "full_mass_matrix", "load_mjcf", "load_urdf", "mujoco_rows", "mujoco_urdf_rows", "simulate_mujoco", "render_png",
     "ROBOT_NAME", "BASE_BODY", "TOOL_SITE", "RCM_SITE", "FRAME0_SITE", "REFLECTED_GRAVCOMP",
-    "EQUALITY_SOLREF", "EQUALITY_SOLIMP", "FOLD_TOL", "DECIMALS",
+    "EQUALITY_SOLREF", "EQUALITY_SOLIMP", "FRICTION_SOLREF", "FRICTION_SOLIMP", "FOLD_TOL", "DECIMALS",
+    "TOL_QACC", "TOL_MASS", "TOL_BIAS", "TOL_POSE", "TOL_LIMITS", "ACC_FLOOR", "RENDER_POSE",
 ]
 
 ROBOT_NAME = "dvrk_psm"
@@ -179,8 +182,8 @@ FRICTION_SOLIMP = EQUALITY_SOLIMP
 #: m (and dimensionless): a body's motion matches a carrier's to this over the sampled poses.
 FOLD_TOL = 1e-9
 #: decimals to which the folding offsets (fitted by least squares) are rounded before writing,
-#: so that rounding noise of the fit (~1e-15 m) cannot change the file's bytes (1e-12 m: far
-#: below anything the dynamics can feel, ~1e-12 relative).
+#: so that rounding noise of the fit (~1e-15 m) cannot change the file's bytes (1e-14 m: far
+#: below anything the dynamics can feel, ~1e-14 relative).
 DECIMALS = 14
 VISUAL_RADIUS = 0.02             # m, as the URDF's cylinders
 SHAFT_RADIUS = 0.004             # m, the instrument's shaft (8 mm)
@@ -324,7 +327,8 @@ def _samples(arm: PSM) -> np.ndarray:
     return np.vstack([np.zeros(N_ACTUATED), rng.uniform(lo, hi, (_SAMPLES, N_ACTUATED))])
 
 
-def _fit_on_carrier(Fk: np.ndarray, Pj: np.ndarray, sign: float, translate: bool) -> tuple[np.ndarray, np.ndarray] | None:
+def _fit_on_carrier(Fk: np.ndarray, Pj: np.ndarray, sign: float,
+                    translate: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """``(R_C, c, t)`` with ``R_k = R_j R_C`` and ``sign · p_k = t + p_j + R_j c`` on every sample, or None."""
     Rk, pk, Rj, pj = Fk[:, :3, :3], Fk[:, :3, 3], Pj[:, :3, :3], Pj[:, :3, 3]
     RC = Rj[0].T @ Rk[0]
@@ -532,7 +536,7 @@ def fold(arm: PSM, formulation: str = "folded") -> Folding:
                 fit = _fit_on_carrier(F[:, k + 1], P[:, j + 1], sign, translate)
                 if fit is None:
                     continue
-                RC, c, t = fit
+                _, c, t = fit
                 if kind == "moved" and np.abs(t).max() <= FOLD_TOL:
                     continue
                 frame = np.eye(4)
@@ -749,15 +753,16 @@ class MujocoArm:
     The actuated joints are found by name (:data:`~dvrk_model.model.ACTUATED`), their values are
     the dVRK's ``u = S (q̄ − s)`` (:mod:`dvrk_model.dvrk`); every other joint must be held to one of
     them by a joint equality ``y − y0 = a0 + a1 (x − x0) + …`` (MuJoCo's ``polycoef``, relative to
-    ``qpos0``), which sets its value. ``arm`` supplies the tool's insertion offset and ``g0``:
-    the model's gravity is set to ``X g0`` (the base frame is the dVRK's).
+    ``qpos0``), which sets its value. ``set_gravity``: set the model's gravity to ``X g0`` of
+    ``arm`` (the base frame is the dVRK's; a URDF carries no gravity), else keep the file's.
     """
 
-    def __init__(self, model: Any, arm: PSM) -> None:
+    def __init__(self, model: Any, arm: PSM, set_gravity: bool = False) -> None:
         mj = _mujoco()
         self.mj, self.model, self.arm = mj, model, arm
         self.data = mj.MjData(model)
-        model.opt.gravity[:] = X @ arm.g0
+        if set_gravity:
+            model.opt.gravity[:] = X @ arm.g0
         jid = [mj.mj_name2id(model, mj.mjtObj.mjOBJ_JOINT, n) for n in ACTUATED]
         if min(jid) < 0:
             raise ValueError(f"the MuJoCo model has no joint named {ACTUATED[jid.index(min(jid))]!r}")
@@ -836,6 +841,18 @@ class MujocoArm:
         return self.S @ d.qacc[self.vadr]
 
 
+def full_mass_matrix(ma: MujocoArm, out: np.ndarray | None = None) -> np.ndarray:
+    """MuJoCo's joint-space inertia matrix (nv, nv) at the current state (``mj_fullM``; its signature is
+    ``(m, d, dst)`` in MuJoCo 4 and ``(m, dst, qM)`` in MuJoCo 3)."""
+    m, d = ma.model, ma.data
+    out = np.zeros((m.nv, m.nv)) if out is None else out
+    try:
+        ma.mj.mj_fullM(m, d, out)
+    except TypeError:                                      # MuJoCo 3.x
+        ma.mj.mj_fullM(m, out, d.qM)
+    return out
+
+
 def load_mjcf(xml: str, arm: PSM) -> MujocoArm:
     """MuJoCo's model of the MJCF text ``xml`` (:func:`mjcf_string`)."""
     mj = _mujoco()
@@ -864,7 +881,7 @@ def load_urdf(urdf_xml: str, arm: PSM) -> MujocoArm:
         model = mj.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
     except ValueError as exc:
         raise ValueError(f"MuJoCo cannot read the URDF: {str(exc).splitlines()[0]}") from None
-    return MujocoArm(model, arm)
+    return MujocoArm(model, arm, set_gravity=True)
 
 
 # ---- the check's rows -------------------------------------------------------------------------
@@ -885,14 +902,18 @@ def _rigid(arm: PSM) -> PSM:
 
 
 def _friction_saturated(ma: MujocoArm, joints: np.ndarray) -> bool:
-    """True if MuJoCo's dry-friction rows of every joint in ``joints`` (actuated indices) are saturated
-    against the joint's velocity (force ∓frictionloss for q̇ ≷ 0: the joint slides, and MuJoCo then applies
-    the model's Coulomb force ``−f_c sign(q̇)`` exactly; at q̇ = 0 it never does, the model's is 0)."""
-    mj, m, d = ma.mj, ma.model, ma.data
+    """True if MuJoCo's dry-friction force on every joint in ``joints`` (actuated indices) is at its bound
+    against the joint's velocity (``∓frictionloss`` for q̇ ≷ 0: the joint slides, and MuJoCo then applies the
+    model's Coulomb force ``−f_c sign(q̇)`` exactly; at q̇ = 0 never, where the model's is 0). Read from the
+    forces, not ``efc_state``: the Newton solver labels friction rows in its smooth band "linear" too."""
+    mj, d = ma.mj, ma.data
     friction = int(mj.mjtConstraint.mjCNSTR_FRICTION_DOF)
-    linear = (int(mj.mjtConstraintState.mjCNSTRSTATE_LINEARNEG), int(mj.mjtConstraintState.mjCNSTRSTATE_LINEARPOS))
-    sat = {int(d.efc_id[r]) for r in range(d.nefc) if int(d.efc_type[r]) == friction and int(d.efc_state[r]) in linear
-           and d.efc_force[r] * d.qvel[int(d.efc_id[r])] < 0}
+    sat = set()
+    for r in range(d.nefc):
+        dof = int(d.efc_id[r])
+        if (int(d.efc_type[r]) == friction and abs(d.efc_force[r]) >= d.efc_frictionloss[r] * (1.0 - 1e-12)
+                and d.efc_force[r] * d.qvel[dof] < 0):
+            sat.add(dof)
     return all(int(ma.vadr[j]) in sat for j in joints)
 
 
@@ -926,14 +947,14 @@ def _model_rows(label: str, ma: MujocoArm, arm: PSM, states: Any, *, actuators: 
         err["qacc"][i] = _rel(a, fd_ref[i]) if moving[i] else 0.0
         A = ma.projection()
         err["coupled"][i] = max([abs(d.qacc[va] - A[va] @ (S @ a)) for _, va, _, _ in ma.coupled], default=0.0)
-        mj.mj_fullM(m, d, M)
+        full_mass_matrix(ma, M)
         err["M"][i] = np.abs(S @ A.T @ M @ A @ S - B_ref[i]).max()
         err["bias"][i] = np.abs(S @ A.T @ (d.qfrc_bias - d.qfrc_gravcomp) - h_ref[i]).max()
         err["tool"][i] = np.abs(ma.tool_pose() - T_ref[i]).max()
     lower, upper = _limits_u(arm)
     jnt = [m.joint(nm).id for nm in ACTUATED]
     lim = max(np.abs(m.jnt_range[jnt, 0] - lower).max(), np.abs(m.jnt_range[jnt, 1] - upper).max(),
-              0.0 if all(m.jnt_limited[jnt]) else math.inf)
+              0.0 if all(m.jnt_limited[jnt]) else math.inf, np.abs(m.opt.gravity - X @ arm.g0).max())
     fr = ""
     if dry.size:
         slow = np.abs(qd[moving][:, dry]).min(axis=0) if moving.any() else np.full(dry.size, np.nan)
@@ -946,7 +967,7 @@ def _model_rows(label: str, ma: MujocoArm, arm: PSM, states: Any, *, actuators: 
         CheckRow(f"{label}: mj_fullM projected = PSM.mass_matrix + armature", float(err["M"].max()), TOL_MASS),
         CheckRow(f"{label}: qfrc_bias - qfrc_gravcomp projected = PSM.rnea(q, qd, 0)", float(err["bias"].max()), TOL_BIAS),
         CheckRow(f"{label}: {TOOL_SITE} pose = X PSM.fk", float(err["tool"].max()), TOL_POSE),
-        CheckRow(f"{label}: joint ranges = PSM.limits (dVRK values)", float(lim), TOL_LIMITS),
+        CheckRow(f"{label}: joint ranges = PSM.limits (dVRK values), gravity = X g0", float(lim), TOL_LIMITS),
     ]
     if ma.coupled:
         rows.insert(1, CheckRow(f"{label}: coupled joints' qacc = multiplier x driver's", float(err["coupled"].max()),
@@ -990,7 +1011,8 @@ def mujoco_urdf_rows(arm: PSM, urdf_xml: str, states: Any) -> list[Any]:
     """The same rows on MuJoCo's own reading of the URDF ``urdf_xml`` — EXPECTED TO FAIL (known limitation).
 
     MuJoCo turns each ``<mimic>`` into a soft joint equality; the qacc rows then fail by orders of
-    magnitude (module docstring). Rigid arm: the URDF's friction is compared with nothing.
+    magnitude (module docstring). Compared with the rigid arm (MuJoCo also reads the URDF's
+    ``<dynamics>`` damping and friction, which changes only the qacc row, failing anyway).
     """
     rigid = _rigid(arm)
     return _model_rows("MuJoCo URDF (known limitation)", load_urdf(urdf_xml, rigid), rigid, states, actuators=False)
@@ -1041,11 +1063,13 @@ def simulate_mujoco(psm: PSM, controller: Any, qbar0: Any, qbar_d0: Any = None, 
     if not joint_limits:
         m.opt.disableflags |= int(mj.mjtDisableBit.mjDSBL_LIMIT)
     dt = float(m.opt.timestep)
-    steps = max(1, int(math.ceil(duration / dt - 1e-9)))
-    every = max(1, int(round(1.0 / (sample_rate * dt))))
+    steps = max(1, math.ceil(duration / dt - 1e-9))
+    every = max(1, round(1.0 / (sample_rate * dt)))
     S = ma.S
-    lo, hi = m.actuator_ctrlrange[:N_ACTUATED, 0], m.actuator_ctrlrange[:N_ACTUATED, 1]
-    aid = [m.actuator(nm).id for nm in ACTUATED]
+    aid = [mj.mj_name2id(m, mj.mjtObj.mjOBJ_ACTUATOR, nm) for nm in ACTUATED]
+    if min(aid) < 0:
+        raise ValueError(f"the MJCF has no motor named {ACTUATED[aid.index(min(aid))]!r}")
+    lo, hi = m.actuator_ctrlrange[aid, 0], m.actuator_ctrlrange[aid, 1]
     ma.set_state(q0, qd0)
     mj.mj_forward(m, d)
     t_s, q_s, qd_s, w_s = [0.0], [q0.copy()], [qd0.copy()], [0.0]
@@ -1138,7 +1162,7 @@ def render_png(path: str | Path, arm: PSM | None = None, *, qbar: Any = None, wi
     u = np.asarray(RENDER_POSE) if qbar is None else None
     pose = (f"dVRK q = ({', '.join(f'{x:g}' for x in u)})" if u is not None
             else f"q̄ = ({', '.join(f'{x:g}' for x in q)})")
-    fig.suptitle(f"mjcf/psm.xml in MuJoCo, {pose}; red: the RCM", fontsize=10)
+    fig.suptitle(f"The PSM rendered by MuJoCo (left: mjcf/psm.xml), {pose}; red: the RCM", fontsize=10)
     return save_figure(fig, path, dpi=100)
 
 

@@ -1,37 +1,58 @@
-"""Parameter files: geometry, link inertials, gravity and joint limits of a PSM, in TOML or JSON.
+"""Parameter files: the arm's geometry, bodies, inertials, joint friction, gravity and limits, in TOML or JSON.
 
-The file is a table with these keys, every one optional (a missing key keeps
-the SPEC §11 default); any other key is an error that names it::
+The file is a table with these keys, every one optional (a missing key keeps the default
+of :class:`~dvrk_model.PSM`, SPEC §11); any other key is an error that names it::
 
     description = "free text"
+    bodies = "dvrk"                   # "dvrk" (the real mechanism) or "notes" (the notes' 5-link chain)
     g0 = [-9.81, 0.0, 0.0]            # gravity acceleration in frame 0, m/s²
 
     [geometry]                        # SPEC §2 (any subset of the four)
     b = 0.15                          # m
     e = 0.516                         # m
-    sigma = 0.0568                    # rad
+    sigma = 0.0                       # rad
     gamma = 0.2706                    # rad
 
-    [limits]                          # home coordinates q̄ (rad, rad, m); efforts N·m, N·m, N
-    lower = [-1.588, -0.925, 0.0]
-    upper = [1.588, 0.925, 0.24]
-    effort = [3.316, 3.316, 9.878]
+    [limits]                          # per actuated joint, in q̄ order (yaw, pitch, insertion):
+    lower = [-1.588, -0.925025, -0.0156]     # rad, rad, m
+    upper = [1.588, 0.925025, 0.2244]
+    effort = [3.316101, 3.316101, 9.877926]  # N·m, N·m, N
 
-    [[links]]                         # exactly five, DH links 1…5, each in its DH frame
-    name = "link1"                    # optional
+    [links.yaw_link]                  # one table per body, by the body's NAME, in its DH frame:
     mass = 1.4705                     # kg
-    com = [x, y, z]                   # m, centre of mass from O_i
+    com = [x, y, z]                   # m, centre of mass from the frame's origin
     inertia = [[...], [...], [...]]   # kg·m², about the centre of mass
+    [links.pitch_back]                # ... or the 10 standard parameters (SPEC §13), about the origin:
+    parameters = [m, mx, my, mz, Ixx, Ixy, Ixz, Iyy, Iyz, Izz]   # kg, kg·m, kg·m² (not both forms)
 
-Link inertials given without ``links`` are :func:`~dvrk_model.links.default_links`,
-which were computed for the *default* geometry; give ``links`` when you change
-the geometry. The format is chosen by the suffix: ``.toml`` (read with the
-standard library's ``tomllib``, Python ≥ 3.11, or ``tomli`` if installed) or
-``.json``. See ``examples/params_example.toml`` (written by :func:`dumps`).
+    [actuation.yaw]                   # per actuated joint, by name (SPEC §13); each key defaults to 0
+    coulomb = 0.0                     # N·m (N for insertion), ≥ 0
+    viscous = 0.0                     # N·m·s/rad (N·s/m), ≥ 0
+    offset = 0.0                      # N·m (N)
+    armature = 0.0                    # kg·m² (kg), ≥ 0
+
+    [provenance]                      # free keys (recording, method, options, …): text, numbers,
+    recording = "…"                   # booleans, lists of those, sub-tables; kept and written back
+
+Counts come from the body set: ``links`` may name any of its bodies (the others keep the
+default inertials of :func:`~dvrk_model.links.default_links`, which were computed for the
+*default* geometry: give every body when you change the geometry); ``actuation`` any of
+:data:`~dvrk_model.model.ACTUATED`. A body given by ``parameters`` must be physically
+consistent (pseudo-inertia positive definite); it is stored as mass, centre of mass and
+inertia, so its standard parameters come back equal to ~1e-16 relative, not to the bit.
+The format is chosen by the suffix: ``.toml`` (read with the standard library's
+``tomllib``, Python ≥ 3.11, or ``tomli`` if installed) or ``.json`` (the same tables as
+objects). See ``examples/params_example.toml`` (written by :func:`dumps`).
+
+:func:`load_params` returns the :class:`~dvrk_model.PSM`, with the file's ``description``
+(text) and ``provenance`` (a read-only mapping) attached as attributes of that object;
+:func:`dumps` / :func:`save_params` write them back unless given others. Everything the
+file holds round-trips to the bit (:func:`dumps`, then :func:`load_params`).
 
 Every problem raises :class:`ParamsError` (a ``ValueError``) whose message
 starts with the file name and the offending key, e.g.
-``arm.toml: geometry.b: Geometry.b must be > 0 m …``.
+``arm.toml: geometry.b: Geometry.b must be > 0 m …``,
+``arm.toml: links.pitch_top.mass: mass of link 'pitch_top' must be > 0 kg; got -1.0``.
 
 >>> import tempfile, os
 >>> from dvrk_model import PSM
@@ -47,20 +68,29 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
+from collections.abc import Mapping
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 
 from ._io import atomic_write_text
 from .links import LinkInertial, default_links
-from .psm import DEFAULT_G0, DEFAULT_LIMITS, PSM, Geometry, JointLimits
+from .model import ACTUATED, BODY_SETS, EFFORT_UNITS, N_ACTUATED, UNITS, psm_bodies
+from .newton_euler import BODY_PARAMETER_NAMES, N_BODY_PARAMETERS
+from .psm import ACTUATION_TERMS, DEFAULT_G0, DEFAULT_LIMITS, PSM, Actuation, Geometry, JointLimits
 
 __all__ = ["ParamsError", "load_params", "parse_params", "dumps", "save_params", "TOP_KEYS"]
 
-TOP_KEYS = ("description", "g0", "geometry", "limits", "links")
+TOP_KEYS = ("description", "bodies", "g0", "geometry", "limits", "links", "actuation", "provenance")
 _GEOMETRY_KEYS = ("b", "e", "sigma", "gamma")
 _LIMIT_KEYS = ("lower", "upper", "effort")
+_INERTIAL_KEYS = ("mass", "com", "inertia")
+_LINK_KEYS = _INERTIAL_KEYS + ("parameters",)
+_NONNEGATIVE = ("coulomb", "viscous", "armature")
+_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
 
 
 class ParamsError(ValueError):
@@ -101,22 +131,35 @@ def load_params(path: str | os.PathLike[str]) -> PSM:
 
 
 def parse_params(data: Any, where: str = "params") -> PSM:
-    """Build a :class:`~dvrk_model.PSM` from the parsed table ``data`` (see the module docstring)."""
+    """Build a :class:`~dvrk_model.PSM` from the parsed table ``data`` (see the module docstring).
+
+    The returned arm carries ``description`` (str) and ``provenance`` (read-only mapping) attributes.
+    """
     if not isinstance(data, dict):
         raise ParamsError(f"{where}: the file must hold a table of keys {', '.join(TOP_KEYS)}; got {_kind(data)}")
     unknown = [k for k in data if k not in TOP_KEYS]
     if unknown:
         raise ParamsError(f"{where}: {unknown[0]}: unknown key; expected one of {', '.join(TOP_KEYS)}")
-    if "description" in data and not isinstance(data["description"], str):
-        raise ParamsError(f"{where}: description: must be text; got {_kind(data['description'])}")
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise ParamsError(f"{where}: description: must be text; got {_kind(description)}")
+    bodies = data.get("bodies", "dvrk")
+    if not isinstance(bodies, str) or bodies not in BODY_SETS:
+        raise ParamsError(f"{where}: bodies: must be one of {', '.join(map(repr, BODY_SETS))}; got {_kind(bodies)}")
     g0 = _array(where, "g0", data["g0"], (3,)) if "g0" in data else np.asarray(DEFAULT_G0)
     geometry = _geometry(where, data.get("geometry", {}))
     limits = _limits(where, data["limits"]) if "limits" in data else None
-    links = _links(where, data["links"]) if "links" in data else default_links()
+    names = tuple(b.name for b in psm_bodies(geometry, bodies))
+    links = _links(where, data.get("links", {}), names, default_links(bodies))
+    actuation = _actuation(where, data.get("actuation", {}))
+    provenance = _provenance(where, "provenance", data.get("provenance", {}))
     try:
-        return PSM(geometry, links, g0, limits)
+        arm = PSM(geometry, links, g0, limits, bodies=bodies, actuation=actuation)
     except ValueError as exc:  # pragma: no cover - every part was validated above
         raise ParamsError(f"{where}: {exc}") from None
+    arm.description = description
+    arm.provenance = provenance
+    return arm
 
 
 def _kind(x: Any) -> str:
@@ -162,8 +205,8 @@ def _geometry(where: str, x: Any) -> Geometry:
 
 def _limits(where: str, x: Any) -> JointLimits:
     x = _table(where, "limits", x, _LIMIT_KEYS)
-    default = DEFAULT_LIMITS
-    values = {k: _array(where, f"limits.{k}", x[k], (3,)) if k in x else getattr(default, k) for k in _LIMIT_KEYS}
+    values = {k: _array(where, f"limits.{k}", x[k], (N_ACTUATED,)) if k in x else getattr(DEFAULT_LIMITS, k)
+              for k in _LIMIT_KEYS}
     try:
         return JointLimits(**values)
     except ValueError as exc:
@@ -171,35 +214,102 @@ def _limits(where: str, x: Any) -> JointLimits:
         raise ParamsError(f"{where}: limits{'.' + bad if bad else ''}: {exc}") from None
 
 
-def _links(where: str, x: Any) -> tuple[LinkInertial, ...]:
-    if not isinstance(x, list) or len(x) != 5:
-        raise ParamsError(f"{where}: links: must be a list of 5 link tables (DH links 1…5); got {_kind(x)}")
-    out = []
-    for i, d in enumerate(x):
-        key = f"links[{i}]"
-        d = _table(where, key, d, ("name", "mass", "com", "inertia"))
-        missing = [k for k in ("mass", "com", "inertia") if k not in d]
-        if missing:
-            raise ParamsError(f"{where}: {key}.{missing[0]}: missing key")
-        if "name" in d and not isinstance(d["name"], str):
-            raise ParamsError(f"{where}: {key}.name: must be text; got {_kind(d['name'])}")
-        mass = _number(where, f"{key}.mass", d["mass"])
-        com = _array(where, f"{key}.com", d["com"], (3,))
-        inertia = _array(where, f"{key}.inertia", d["inertia"], (3, 3))
+def _links(where: str, x: Any, names: tuple[str, ...], defaults: tuple[LinkInertial, ...]) -> tuple[LinkInertial, ...]:
+    """The body inertials: ``x`` maps body names to link tables; bodies not named keep ``defaults``."""
+    if not isinstance(x, dict):
+        extra = (" (the [[links]] list of the five-link format is no longer read: write one [links.<body>] table "
+                 "per body)" if isinstance(x, list) else "")
+        raise ParamsError(f"{where}: links: must be a table of body tables keyed by body name "
+                          f"({', '.join(names)}); got {_kind(x)}{extra}")
+    unknown = [k for k in x if k not in names]
+    if unknown:
+        raise ParamsError(f"{where}: links.{unknown[0]}: unknown body; the bodies are {', '.join(names)}")
+    return tuple(_link(where, f"links.{name}", name, x[name]) if name in x else default
+                 for name, default in zip(names, defaults))
+
+
+def _link(where: str, key: str, name: str, d: Any) -> LinkInertial:
+    d = _table(where, key, d, _LINK_KEYS)
+    if "parameters" in d:
+        both = [k for k in _INERTIAL_KEYS if k in d]
+        if both:
+            raise ParamsError(f"{where}: {key}.{both[0]}: give either mass, com, inertia or parameters, not both")
+        pi = _array(where, f"{key}.parameters", d["parameters"], (N_BODY_PARAMETERS,))
         try:
-            out.append(LinkInertial(mass, com, inertia, d.get("name", f"link{i + 1}")))
+            return LinkInertial.from_parameters(pi, name)
         except ValueError as exc:
-            msg = str(exc)
-            bad = "mass" if msg.startswith("mass") else "com" if msg.startswith("com") else "inertia"
-            raise ParamsError(f"{where}: {key}.{bad}: {msg}") from None
-    return tuple(out)
+            raise ParamsError(f"{where}: {key}.parameters: {exc} (order {', '.join(BODY_PARAMETER_NAMES)})") from None
+    missing = [k for k in _INERTIAL_KEYS if k not in d]
+    if missing:
+        raise ParamsError(f"{where}: {key}.{missing[0]}: missing key (give mass, com, inertia, or parameters)")
+    mass = _number(where, f"{key}.mass", d["mass"])
+    com = _array(where, f"{key}.com", d["com"], (3,))
+    inertia = _array(where, f"{key}.inertia", d["inertia"], (3, 3))
+    try:
+        return LinkInertial(mass, com, inertia, name)
+    except ValueError as exc:
+        msg = str(exc)
+        bad = "mass" if msg.startswith("mass") else "com" if msg.startswith("com") else "inertia"
+        raise ParamsError(f"{where}: {key}.{bad}: {msg}") from None
+
+
+def _actuation(where: str, x: Any) -> Actuation:
+    """Friction and rotor inertia: ``x`` maps actuated joint names to tables of ACTUATION_TERMS (default 0)."""
+    if not isinstance(x, dict):
+        raise ParamsError(f"{where}: actuation: must be a table of joint tables keyed by joint name "
+                          f"({', '.join(ACTUATED)}); got {_kind(x)}")
+    unknown = [k for k in x if k not in ACTUATED]
+    if unknown:
+        raise ParamsError(f"{where}: actuation.{unknown[0]}: unknown joint; the actuated joints are "
+                          f"{', '.join(ACTUATED)}")
+    values = {term: np.zeros(N_ACTUATED) for term in ACTUATION_TERMS}
+    for j, joint in enumerate(ACTUATED):
+        if joint not in x:
+            continue
+        table = _table(where, f"actuation.{joint}", x[joint], ACTUATION_TERMS)
+        for term, v in table.items():
+            value = _number(where, f"actuation.{joint}.{term}", v)
+            if term in _NONNEGATIVE and value < 0:
+                raise ParamsError(f"{where}: actuation.{joint}.{term}: must be >= 0; got {value}")
+            values[term][j] = value
+    return Actuation(**values)
+
+
+def _provenance(where: str, key: str, x: Any) -> Mapping[str, Any]:
+    """A table of free keys whose values are text, numbers, booleans, lists of those, or such tables."""
+    if not isinstance(x, dict):
+        raise ParamsError(f"{where}: {key}: must be a table (free keys: recording, method, options, …); "
+                          f"got {_kind(x)}")
+    out: dict[str, Any] = {}
+    for k, v in x.items():
+        sub = f"{key}.{k}"
+        if not isinstance(k, str) or not k:
+            raise ParamsError(f"{where}: {key}: keys must be non-empty text; got {k!r}")
+        if isinstance(v, dict):
+            out[k] = _provenance(where, sub, v)
+        elif isinstance(v, list):
+            out[k] = tuple(_scalar(where, f"{sub}[{i}]", e) for i, e in enumerate(v))
+        else:
+            out[k] = _scalar(where, sub, v)
+    return MappingProxyType(out)
+
+
+def _scalar(where: str, key: str, v: Any) -> Any:
+    if isinstance(v, (str, bool, int)):
+        return v
+    if isinstance(v, float):
+        return _number(where, key, v)
+    raise ParamsError(f"{where}: {key}: must be text, a number, a boolean, a list of those or a table; "
+                      f"got {_kind(v)}")
 
 
 # ---- writing -----------------------------------------------------------------------------------
 def _t(x: float) -> str:
     """A float as TOML/JSON text, round-trip exact."""
     x = float(x)
-    return "0.0" if x == 0 else repr(x)
+    if not math.isfinite(x):
+        raise ValueError(f"cannot write the non-finite number {x} to a parameter file")
+    return repr(x)          # shortest round-trip form, valid TOML (-0.0 keeps its sign)
 
 
 def _tlist(v: Any) -> str:
@@ -209,16 +319,77 @@ def _tlist(v: Any) -> str:
     return "[" + ", ".join(_tlist(r) for r in v) + "]"
 
 
-def dumps(arm: PSM, description: str = "") -> str:
-    """The TOML parameter file of ``arm`` (every key written, floats round-trip exact)."""
-    g, lim = arm.geometry, arm.limits
+def _tstr(s: str) -> str:
+    """A TOML basic string (JSON's escapes, plus DEL, which TOML does not allow raw)."""
+    return json.dumps(s, ensure_ascii=False).replace("\x7f", "\\u007f")
+
+
+def _tkey(k: str) -> str:
+    return k if _BARE_KEY.match(k) else _tstr(k)
+
+
+def _tvalue(key: str, v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return _tstr(v)
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return _t(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_tvalue(f"{key}[{i}]", e) for i, e in enumerate(v)) + "]"
+    raise ValueError(f"provenance: {key}: must be text, a number, a boolean, a list of those or a table; "
+                     f"got {type(v).__name__} {v!r}"[:160])
+
+
+def _provenance_lines(header: str, table: Mapping[str, Any]) -> list[str]:
+    """``[header]`` with the table's plain keys, then its sub-tables as ``[header.key]``."""
+    lines = ["", f"[{header}]"]
+    subs = []
+    for k, v in table.items():
+        if not isinstance(k, str) or not k:
+            raise ValueError(f"{header}: keys must be non-empty text; got {k!r}")
+        if isinstance(v, Mapping):
+            subs.append((k, v))
+        else:
+            lines.append(f"{_tkey(k)} = {_tvalue(f'{header}.{k}', v)}")
+    for k, v in subs:
+        lines += _provenance_lines(f"{header}.{_tkey(k)}", v)
+    return lines
+
+
+def dumps(arm: PSM, description: str | None = None, provenance: Mapping[str, Any] | None = None) -> str:
+    """The TOML parameter file of ``arm`` (every key written, floats round-trip exact).
+
+    ``description`` and ``provenance`` default to the arm's own attributes of those names (set by
+    :func:`load_params`), else none. Raises ``ValueError`` for an arm whose bodies are not one of
+    :data:`~dvrk_model.model.BODY_SETS` (a custom tree has no file form) or a provenance value
+    that TOML cannot hold.
+    """
+    if not isinstance(arm, PSM):
+        raise ValueError(f"arm must be a dvrk_model.PSM; got {type(arm).__name__}")
+    if arm.body_set not in BODY_SETS:
+        raise ValueError(f"arm: a parameter file holds the body sets {', '.join(BODY_SETS)}; this arm has a "
+                         f"{arm.body_set} body tree")
+    if description is None:
+        description = getattr(arm, "description", "") or ""
+    if provenance is None:
+        provenance = getattr(arm, "provenance", None) or {}
+    if not isinstance(description, str):
+        raise ValueError(f"description must be text; got {type(description).__name__}")
+    if not isinstance(provenance, Mapping):
+        raise ValueError(f"provenance must be a mapping of free keys; got {type(provenance).__name__}")
+    g, lim, act = arm.geometry, arm.limits, arm.actuation
+    joints = ", ".join(ACTUATED)
     lines = [
         "# dvrk_model parameter file: python -m dvrk_model.check --params FILE, python -m dvrk_model.urdf --params FILE",
-        "# Every key is optional (missing keys keep the SPEC §11 defaults). Units: SI (m, rad, kg, N, N·m).",
+        "# Every key is optional (missing keys keep the defaults). Units: SI (m, rad, kg, N, N·m).",
     ]
     if description:
-        lines.append(f"description = {json.dumps(description, ensure_ascii=False)}")
+        lines.append(f"description = {_tstr(description)}")
     lines += [
+        f"bodies = {_tstr(arm.body_set)}    # {' or '.join(map(repr, BODY_SETS))}",
         f"g0 = {_tlist(arm.g0)}    # gravity acceleration in frame 0 (origin at the RCM, z0 = yaw axis), m/s²",
         "",
         "[geometry]    # SPEC §2",
@@ -227,23 +398,33 @@ def dumps(arm: PSM, description: str = "") -> str:
         f"sigma = {_t(g.sigma)}    # rad, pitch-pivot offset angle",
         f"gamma = {_t(g.gamma)}    # rad, tool-holder triangle angle, in (0, π/2)",
         "",
-        "[limits]    # home coordinates q̄ = (yaw rad, pitch rad, insertion m); efforts N·m, N·m, N",
+        f"[limits]    # home coordinates q̄ = ({joints}) in {', '.join(UNITS)}; efforts {', '.join(EFFORT_UNITS)}",
         f"lower = {_tlist(lim.lower)}",
         f"upper = {_tlist(lim.upper)}",
         f"effort = {_tlist(lim.effort)}",
     ]
-    for i, link in enumerate(arm.links):
+    for body, link in zip(arm.bodies, arm.links):
+        parent = "the base (frame 0)" if body.parent < 0 else arm.bodies[body.parent].name
         lines += [
             "",
-            f"[[links]]    # DH link {i + 1}, in DH frame {i + 1}: mass kg, com m, inertia kg·m² about the com",
-            f"name = {json.dumps(link.name or f'link{i + 1}')}",
+            f"[links.{body.name}]    # child of {parent}; in its DH frame: mass kg, com m, inertia kg·m² about the com",
             f"mass = {_t(link.mass)}",
             f"com = {_tlist(link.com)}",
             f"inertia = {_tlist(link.inertia)}",
         ]
+    for j, joint in enumerate(ACTUATED):
+        f, m = EFFORT_UNITS[j], UNITS[j]
+        inertia = "kg·m²" if m == "rad" else "kg"
+        lines += [
+            "",
+            f"[actuation.{joint}]    # coulomb, offset {f}; viscous {f}·s/{m}; armature {inertia}",
+        ] + [f"{term} = {_t(getattr(act, term)[j])}" for term in ACTUATION_TERMS]
+    if provenance:
+        lines += _provenance_lines("provenance", provenance)
     return "\n".join(lines) + "\n"
 
 
-def save_params(path: str | os.PathLike[str], arm: PSM, description: str = "") -> Path:
+def save_params(path: str | os.PathLike[str], arm: PSM, description: str | None = None,
+                provenance: Mapping[str, Any] | None = None) -> Path:
     """Write :func:`dumps` of ``arm`` to ``path`` (TOML) atomically."""
-    return atomic_write_text(path, dumps(arm, description))
+    return atomic_write_text(path, dumps(arm, description, provenance))

@@ -76,8 +76,9 @@ import json
 import math
 import sys
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
-from typing import Any, Callable, Protocol, Sequence
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -135,94 +136,52 @@ class BackendUnavailable(RuntimeError):
     """A dynamics backend whose module or dependency is not available, or that cannot evaluate this arm."""
 
 
-def _urdf_joint_map(names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
-    """``(sign, shift)`` (N,) of the URDF's actuated joint values ``u = sign · (q̄ − shift)``.
-
-    A URDF whose actuated joints carry the dVRK's names has the dVRK's joint values
-    (:mod:`dvrk_model.dvrk`: ``q̄ = S u + s``, S diagonal ±1); an older one (``outer_*``
-    names) has q̄ itself.
-    """
-    from . import dvrk
-
-    if tuple(names) == tuple(dvrk.JOINT_NAMES):
-        S, s = dvrk.affine_map()
-        return np.diag(S).astype(float), np.asarray(s, dtype=float)
-    return np.ones(N_ACTUATED), np.zeros(N_ACTUATED)
-
-
 class PinocchioDynamics:
     """The arm's rigid-body dynamics from Pinocchio, with the plant's rotor inertia and friction added.
 
-    Pinocchio reads the URDF of :func:`dvrk_model.urdf.urdf_string` with mimic joints
-    (every coupled body a ``<mimic>`` of its actuated joint; ``nq = nv = N_ACTUATED``,
-    SPEC §10; :mod:`dvrk_model._pin`). The URDF's joint values ``u`` are mapped to q̄ by
-    :func:`_urdf_joint_map` (the dVRK's: ``q̄ = S u + s``); velocities and accelerations by S,
-    efforts and the mass matrix by the transpose (``τ̄ = S τ_u``, ``B̄ = S M S``).
-    Pinocchio 4.1.0 workarounds: ``aba`` does not support mimic joints, so
-    ``q̄̈ = (B̄ + I_a)⁻¹(τ̄ − nle − f(q̄̇))`` with ``nle = nonLinearEffects`` (``= C̄ q̄̇ + ḡ``),
-    and ``B̄`` comes from :func:`dvrk_model._pin.crba` (CRBA in the WORLD convention,
-    symmetrised). The rigid body is Pinocchio's; ``I_a`` and ``f`` are the plant's
-    :class:`~dvrk_model.psm.Actuation` (Pinocchio's RNEA has no joint friction). Gravity: the
-    PSM's ``g0`` in the base link. Single states (N_ACTUATED,) only, no batch axes.
+    Pinocchio reads the URDF of :func:`dvrk_model.urdf.urdf_string` with mimic joints (every
+    coupled body a ``<mimic>`` of its actuated joint; ``nq = nv = N_ACTUATED``, SPEC §10),
+    through :class:`dvrk_model._pin.Readings`, which maps q̄ to the URDF's joint values (the
+    dVRK's, ``u = S (q̄ − s)``), efforts and matrices back (``τ̄ = S τ_u``, ``B̄ = S M_u S``), and
+    sets gravity in the URDF's base link (the dVRK base frame) to ``X g0``. Pinocchio 4.1.0
+    workarounds (there): ``aba`` does not support mimic joints, so
+    ``q̄̈ = (B̄ + I_a)⁻¹(τ̄ − nle − f(q̄̇))`` with ``nle = nonLinearEffects`` (``= C̄ q̄̇ + ḡ``), and
+    ``B̄`` is CRBA in the WORLD convention. The rigid body is Pinocchio's; ``I_a`` and ``f`` are the
+    plant's :class:`~dvrk_model.psm.Actuation` (Pinocchio reads the URDF's ``<dynamics>`` but none
+    of its algorithms uses it). Single states (N_ACTUATED,) only, no batch axes.
     """
 
     name = "pinocchio"
 
     def __init__(self, psm: PSM) -> None:
         try:
-            import pinocchio
+            import pinocchio  # noqa: F401
 
-            from . import _pin, urdf
+            from . import _pin
         except ImportError as exc:  # pragma: no cover - depends on the installation
-            raise BackendUnavailable(f"backend 'pinocchio' needs pinocchio and dvrk_model.urdf: {exc}") from None
+            raise BackendUnavailable(f"backend 'pinocchio' needs pinocchio: {exc}") from None
         try:
-            self.model, _ = _pin.build_models(urdf.urdf_string(psm), psm.g0)
+            self._pin = _pin.Readings(psm)
         except (ValueError, IndexError, KeyError, RuntimeError) as exc:
             raise BackendUnavailable(f"backend 'pinocchio': the URDF of this arm cannot be written or read "
                                      f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
-        names = tuple(getattr(urdf, "ACTUATED_JOINTS", ACTUATED))
-        if self.model.nq != N_ACTUATED or self.model.nv != N_ACTUATED or not all(
-                self.model.existJointName(n) for n in names):
-            raise BackendUnavailable(f"backend 'pinocchio': the mimic reading of the URDF has nq = {self.model.nq}, "
-                                     f"nv = {self.model.nv}, not the {N_ACTUATED} joints {names}")
-        self._pin, self._crba = pinocchio, _pin.crba
-        self.data = self.model.createData()
-        ids = [self.model.getJointId(n) for n in names]
-        self._iq = np.array([self.model.idx_qs[i] for i in ids])
-        self._iv = np.array([self.model.idx_vs[i] for i in ids])
-        self._sign, self._shift = _urdf_joint_map(names)
         self._act = psm.actuation
 
     @staticmethod
     def _vec(name: str, value: Any) -> np.ndarray:
         return as_float_array(name, value, (N_ACTUATED,))
 
-    def _u(self, qbar: Any) -> np.ndarray:
-        u = np.empty(N_ACTUATED)
-        u[self._iq] = self._sign * (self._vec("qbar", qbar) - self._shift)
-        return u
-
-    def _rate(self, name: str, value: Any) -> np.ndarray:
-        v = np.empty(N_ACTUATED)
-        v[self._iv] = self._sign * self._vec(name, value)
-        return v
-
-    def _effort(self, tau_u: Any) -> np.ndarray:
-        return self._sign * np.asarray(tau_u, dtype=float)[self._iv]
-
     def rnea(self, qbar: Any, qbar_d: Any, qbar_dd: Any) -> np.ndarray:
         """Rigid body ``τ̄ = B̄ q̄̈ + C̄ q̄̇ + ḡ`` (N_ACTUATED,)."""
-        return self._effort(self._pin.rnea(self.model, self.data, self._u(qbar), self._rate("qbar_d", qbar_d),
-                                           self._rate("qbar_dd", qbar_dd)))
+        return self._pin.rnea(self._vec("qbar", qbar), self._vec("qbar_d", qbar_d), self._vec("qbar_dd", qbar_dd))
 
     def gravity(self, qbar: Any) -> np.ndarray:
         """``ḡ`` (N_ACTUATED,)."""
-        return self._effort(self._pin.computeGeneralizedGravity(self.model, self.data, self._u(qbar)))
+        return self._pin.gravity(self._vec("qbar", qbar))
 
     def mass_matrix(self, qbar: Any) -> np.ndarray:
         """Rigid-body ``B̄`` (N_ACTUATED, N_ACTUATED), without rotor inertia."""
-        M = self._crba(self.model, self.data, self._u(qbar))[np.ix_(self._iv, self._iv)]
-        return self._sign[:, None] * M * self._sign[None, :]
+        return self._pin.mass_matrix(self._vec("qbar", qbar))
 
     def actuator_forces(self, qbar: Any, qbar_d: Any, qbar_dd: Any) -> np.ndarray:
         """``τ̄ + I_a q̄̈ + f(q̄̇)`` (N_ACTUATED,): Pinocchio's rigid body plus the plant's actuation."""
@@ -231,11 +190,9 @@ class PinocchioDynamics:
 
     def forward_dynamics(self, qbar: Any, qbar_d: Any, tau: Any) -> np.ndarray:
         """``q̄̈ = (B̄ + I_a)⁻¹(τ̄ − nle(q̄, q̄̇) − f(q̄̇))`` (N_ACTUATED,)."""
-        qd, tau = self._vec("qbar_d", qbar_d), self._vec("tau", tau)
-        u = self._u(qbar)
-        nle = self._effort(self._pin.nonLinearEffects(self.model, self.data, u, self._rate("qbar_d", qd)))
-        B = self.mass_matrix(qbar) + np.diag(self._act.armature)
-        return np.linalg.solve(B, tau - nle - self._act.friction(qd))
+        q, qd, tau = self._vec("qbar", qbar), self._vec("qbar_d", qbar_d), self._vec("tau", tau)
+        B = self.mass_matrix(q) + np.diag(self._act.armature)
+        return np.linalg.solve(B, tau - self._pin.nle(q, qd) - self._act.friction(qd))
 
 
 def _mujoco_simulator() -> Callable[..., "SimulationResult"]:
@@ -732,21 +689,41 @@ class _ClosedLoop:
     the Coulomb sign values ``σ`` of those joints (plant and controller alike), so with
     ``f0`` the field at ``q̄̇_held = 0`` (``sign(0) = 0``) and ``G`` its one-sided differences,
     ``f(σ) = f0 + G σ``; Filippov's sliding field takes the σ that makes ``q̄̈_held = 0``.
+
+    ``sides`` maps each moving joint with Coulomb friction to the sign of its velocity in the
+    current piece. Past ``q̄̇_j = 0`` (inside the solver step that the event then truncates)
+    the field is continued smoothly: the plant's Coulomb force keeps ``f_c,j · side_j`` (the
+    difference is added to the actuator forces given to ``forward_dynamics``, which is
+    affine in them) and the controller sees ``q̄̇_j`` held at ``side_j · 0⁺``. Without this the
+    solver would reject every step that crosses the discontinuity and stall in front of it.
     """
 
     def __init__(self, psm: PSM, dyn: Any, control: Callable[[float, np.ndarray, np.ndarray], np.ndarray]) -> None:
         self.dyn, self.control = dyn, control
-        self.sticky = tuple(int(j) for j in np.flatnonzero(psm.actuation.coulomb > 0))
+        self.coulomb = np.array(psm.actuation.coulomb, dtype=float)
+        self.sticky = tuple(int(j) for j in np.flatnonzero(self.coulomb > 0))
+        self.sides: dict[int, float] = {}
         self.evaluations = 0
 
     def accel(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(q̄̈, τ̄)`` of the unconstrained closed loop."""
-        tau = self.control(t, q, qd)
-        qdd = np.asarray(self.dyn.forward_dynamics(q, qd, tau), dtype=float)
+        """``(q̄̈, τ̄)`` of the unconstrained closed loop (continued past zero for :attr:`sides`)."""
+        seen, push = qd, None
+        for j, side in self.sides.items():
+            if qd[j] * side <= 0:                               # past the zero the event will locate
+                if push is None:
+                    seen, push = qd.copy(), np.zeros(N_ACTUATED)
+                seen[j] = side * _ONE_SIDED
+                push[j] = self.coulomb[j] * (np.sign(qd[j]) - side)
+        tau = self.control(t, q, seen)
+        qdd = np.asarray(self.dyn.forward_dynamics(q, qd, tau if push is None else tau + push), dtype=float)
         self.evaluations += 1
         if qdd.shape != (N_ACTUATED,) or not np.all(np.isfinite(qdd)):
             raise FloatingPointError(f"forward dynamics gave non-finite accelerations {qdd} at t = {t:g} s, q̄ = {q}")
         return qdd, tau
+
+    def excess_dissipation(self, qd: np.ndarray) -> float:
+        """Friction power of the continuation minus :meth:`PSM.dissipated_power` (zero before a zero)."""
+        return float(sum(self.coulomb[j] * (side * qd[j] - abs(qd[j])) for j, side in self.sides.items()))
 
     def _one_sided(self, t: float, q: np.ndarray, qd: np.ndarray, j: int, side: float,
                    held: Sequence[int]) -> np.ndarray:
@@ -921,12 +898,15 @@ def simulate(psm: PSM, controller: Callable[[float, np.ndarray, np.ndarray], Any
             if t > reached[0]:
                 bar.update(min(t, duration) - reached[0])
                 reached[0] = min(t, duration)
-            return np.concatenate([qd, qdd, [tau @ qd, float(psm.dissipated_power(qd))]])
+            power = float(psm.dissipated_power(qd)) + loop.excess_dissipation(qd)
+            return np.concatenate([qd, qdd, [tau @ qd, power]])
 
         events: list[Callable] = [lambda t, y, j=j, lim=lim: y[j] - lim for j, _, lim in bounds]
         kinds: list[tuple[str, int]] = []
         for j, side in moving.items():                   # a sliding joint's velocity reaches zero
-            stop = (lambda t, y, j=j: y[N + j])
+            def stop(t: float, y: np.ndarray, j: int = j) -> float:
+                return y[N + j]
+
             stop.terminal, stop.direction = True, -side
             events.append(stop)
             kinds.append(("stop", j))
@@ -955,7 +935,10 @@ def simulate(psm: PSM, controller: Callable[[float, np.ndarray, np.ndarray], Any
     try:
         held = loop.classify(t0, y0[_Q], y0[_V], [j for j in loop.sticky if y0[N + j] == 0])
         while True:
-            rhs, events, kinds = segment(held, sides(t0, y0, held))
+            loop.sides = {}
+            moving = sides(t0, y0, held)
+            rhs, events, kinds = segment(held, moving)
+            loop.sides = moving
             sol = solve_ivp(rhs, (t0, duration), y0, method=method, rtol=rtol, atol=atol, max_step=max_step,
                             dense_output=True, events=events)
             if sol.t.size >= 2 and sol.t[-1] > sol.t[0]:
@@ -964,6 +947,7 @@ def simulate(psm: PSM, controller: Callable[[float, np.ndarray, np.ndarray], Any
                 limit_times[k] += [float(x) for x in sol.t_events[k]]
             status, message = int(sol.status), str(sol.message)
             t0, y0 = float(sol.t[-1]), sol.y[:, -1].copy()
+            loop.sides = {}
             if status != 1:                                  # end reached (0) or the solver failed (−1)
                 break
             transitions += 1
@@ -1179,11 +1163,14 @@ def _units(per_unit: str) -> str:
     return ", ".join(per_unit.format(u) for u in UNITS)
 
 
+def _fmt(values: Sequence[float]) -> str:
+    return " ".join(f"{x:g}" for x in values)
+
+
 def _parser() -> argparse.ArgumentParser:
     from ._cli import OneLineParser, finite_float, positive_float
 
     joints = ", ".join(f"{n} [{u}]" for n, u in zip(ACTUATED, UNITS))
-    fmt = lambda v: " ".join(f"{x:g}" for x in v)          # noqa: E731
     p = OneLineParser(prog="python -m dvrk_model.simulate",
                       description="Simulate the PSM (without wrist) under a controller; print a summary, "
                                   "optionally plot it. Joint-limit violations are reported, not prevented.")
@@ -1192,22 +1179,22 @@ def _parser() -> argparse.ArgumentParser:
                         "--target; ctc: computed torque tracking --trajectory (default: none)")
     p.add_argument("--duration", type=positive_float, default=2.0, help="simulated time [s] (default 2)")
     p.add_argument("--qbar0", type=finite_float, nargs=N_ACTUATED, default=_defaults("qbar0"),
-                   metavar=_joint_metavar("Q"), help=f"initial q̄: {joints} (default {fmt(_defaults('qbar0'))})")
+                   metavar=_joint_metavar("Q"), help=f"initial q̄: {joints} (default {_fmt(_defaults('qbar0'))})")
     p.add_argument("--qbar-d0", type=finite_float, nargs=N_ACTUATED, default=[0.0] * N_ACTUATED,
                    metavar=_joint_metavar("V"), help=f"initial q̄̇ [{_units('{}/s')}] (default 0)")
     p.add_argument("--target", type=finite_float, nargs=N_ACTUATED, default=_defaults("target"),
                    metavar=_joint_metavar("Q"),
-                   help=f"pd set point, or end of the ctc quintic (default {fmt(_defaults('target'))})")
+                   help=f"pd set point, or end of the ctc quintic (default {_fmt(_defaults('target'))})")
     p.add_argument("--kp", type=finite_float, nargs=N_ACTUATED, default=list(DEFAULT_KP), metavar=_joint_metavar("K"),
                    help=f"pd stiffness [{', '.join(f'N·m/{u}' if u == 'rad' else f'N/{u}' for u in UNITS)}] "
-                        f"(default {fmt(DEFAULT_KP)})")
+                        f"(default {_fmt(DEFAULT_KP)})")
     p.add_argument("--kd", type=finite_float, nargs=N_ACTUATED, default=list(DEFAULT_KD), metavar=_joint_metavar("D"),
-                   help=f"pd damping (default {fmt(DEFAULT_KD)})")
+                   help=f"pd damping (default {_fmt(DEFAULT_KD)})")
     p.add_argument("--trajectory", choices=("sine", "quintic"), default="sine",
                    help="ctc reference: sine about --qbar0, or quintic from --qbar0 to --target (default sine)")
     p.add_argument("--amplitude", type=finite_float, nargs=N_ACTUATED, default=_defaults("amplitude"),
                    metavar=_joint_metavar("A"),
-                   help=f"sine amplitudes [{', '.join(UNITS)}] (default {fmt(_defaults('amplitude'))})")
+                   help=f"sine amplitudes [{', '.join(UNITS)}] (default {_fmt(_defaults('amplitude'))})")
     p.add_argument("--frequency", type=positive_float, default=0.5, help="sine frequency [Hz] (default 0.5)")
     p.add_argument("--move-time", type=positive_float, default=None, help="quintic duration [s] (default duration/2)")
     p.add_argument("--omega", type=positive_float, default=10.0,
@@ -1221,7 +1208,7 @@ def _parser() -> argparse.ArgumentParser:
                         "limits, g0")
     p.add_argument("--no-gravity", action="store_true", help="g0 = 0")
     p.add_argument("--g0", type=finite_float, nargs=3, default=None, metavar=("GX", "GY", "GZ"),
-                   help=f"gravity in frame 0 [m/s²] (default: the parameter file's, else {fmt(DEFAULT_G0)})")
+                   help=f"gravity in frame 0 [m/s²] (default: the parameter file's, else {_fmt(DEFAULT_G0)})")
     p.add_argument("--method", choices=METHODS, default="DOP853", help="solve_ivp method (default DOP853)")
     p.add_argument("--rtol", type=positive_float, default=1e-10, help="relative tolerance (default 1e-10)")
     p.add_argument("--atol", type=positive_float, default=1e-12, help="absolute tolerance (default 1e-12)")

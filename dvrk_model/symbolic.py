@@ -62,8 +62,9 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Callable, Iterable, Iterator, Sequence
+from typing import Any
 
 import numpy as np
 import sympy as sp
@@ -77,8 +78,19 @@ from .model import ACTUATED, BODY_SETS, N_ACTUATED, Body, psm_bodies
 from .newton_euler import N_BODY_PARAMETERS, regressor, rnea
 
 __all__ = [
-    "Symbols", "Equations", "ClosedForms", "make_symbols", "dh_table", "exact", "derive",
-    "dag_diff", "canonical", "is_zero", "parameter_values", "closed_forms", "main",
+    "ClosedForms",
+    "Equations",
+    "Symbols",
+    "canonical",
+    "closed_forms",
+    "dag_diff",
+    "derive",
+    "dh_table",
+    "exact",
+    "is_zero",
+    "main",
+    "make_symbols",
+    "parameter_values",
 ]
 
 
@@ -292,7 +304,7 @@ class Equations:
     regressor: sp.Matrix
     timings: dict[str, float] = field(default_factory=dict, compare=False)
 
-    def subs(self, values: dict[sp.Symbol, Any]) -> "Equations":
+    def subs(self, values: dict[sp.Symbol, Any]) -> Equations:
         """The same equations with ``values`` substituted (e.g. :func:`parameter_values`)."""
         memo: dict[sp.Basic, sp.Basic] = {}
         vals = {k: sp.sympify(v) for k, v in values.items()}
@@ -655,7 +667,7 @@ def _latex_names(s: Symbols) -> dict[sp.Symbol, str]:
     return names
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _fourier(angle: sp.Symbol, i: int, j: int) -> tuple[tuple[sp.Expr, sp.Rational], ...]:
     """``cos^i a · sin^j a`` as ``Σ r_k · basis_k`` with bases ``cos(n a)``, ``sin(n a)``, 1."""
     from sympy.simplify.fu import TR8

@@ -60,6 +60,9 @@ ROOT = Path(__file__).resolve().parent.parent
 FULL_SIZES = (1, 100, 10_000, 100_000)
 QUICK_SIZES = (1, 100, 1_000)
 TARGET_N = 10_000
+#: scalar floating-point instructions a recent x86 core can issue per cycle (two FMA units and two adders:
+#: a generous bound for code that is about one third additions, two thirds multiplications)
+SCALAR_OPS_PER_CYCLE = 4
 
 
 @dataclass
@@ -176,16 +179,17 @@ def time_subprocess(args: list[str], repeat: int) -> dict[str, Any]:
 
 
 def cpu_peak(info: dict[str, Any]) -> dict[str, Any]:
-    """This CPU's peak double-precision rate: clock × cores × flops per cycle, for scalar code without
-    FMA (2 floating-point ports: 2 per cycle, what the generated C compiles to by default), with scalar FMA
-    (4) and for the widest vector FMA the CPU reports (AVX-512: 32, AVX2: 16)."""
+    """This CPU's peak double-precision rate per core at its nominal clock (``cpu MHz``; a turbo clock
+    is higher and unknown in a VM): for scalar code (what the generated C compiles to: at most
+    :data:`SCALAR_OPS_PER_CYCLE` floating-point instructions per cycle on recent x86 cores, no FMA in
+    baseline x86-64 code) and for the widest vector FMA the CPU reports (AVX-512: 32 flops/cycle, AVX2: 16)."""
     mhz, flags = None, set()
     try:
         with open("/proc/cpuinfo", encoding="utf-8") as fh:
             text = fh.read()
         m = re.search(r"cpu MHz\s*:\s*([\d.]+)", text)
         mhz = float(m.group(1)) if m else None
-        f = re.search(r"^flags\s*:\s*(.*)$", text, re.M)
+        f = re.search(r"^flags\s*:\s*(.*)$", text, re.MULTILINE)
         flags = set(f.group(1).split()) if f else set()
     except OSError:
         pass
@@ -194,8 +198,9 @@ def cpu_peak(info: dict[str, Any]) -> dict[str, Any]:
     if mhz is None:
         return {"note": "clock unknown (no /proc/cpuinfo): peak not computed", "cores": cores}
     ghz = mhz / 1000
-    return {"GHz": ghz, "cores": cores, "scalar_gflops_per_core": 2 * ghz, "scalar_fma_gflops_per_core": 4 * ghz,
-            "vector_gflops_per_core": vector * ghz, "vector_flops_per_cycle": vector}
+    return {"GHz": ghz, "cores": cores, "scalar_ops_per_cycle": SCALAR_OPS_PER_CYCLE,
+            "scalar_gflops_per_core": SCALAR_OPS_PER_CYCLE * ghz, "vector_flops_per_cycle": vector,
+            "vector_gflops_per_core": vector * ghz}
 
 
 # ---- models and states ----------------------------------------------------------------------------
@@ -452,8 +457,13 @@ def ops_rows(rows: list[Row], machine: dict[str, Any], cores: int, ext: Any) -> 
     except ImportError:
         return []
     peak = cpu_peak(machine)
-    threads = ext.get_num_threads() if ext is not None else 1
     n = max((r.n for r in rows), default=0)
+    threads = 1
+    if ext is not None:                        # the extension's rule: threads once n >= 2 min_batch_per_thread
+        from dvrk_model.codegen import MIN_BATCH_PER_THREAD
+
+        if n >= 2 * MIN_BATCH_PER_THREAD:
+            threads = min(ext.get_num_threads(), n // MIN_BATCH_PER_THREAD)
     out = []
     for fname in ("rnea", "mass_matrix", "regressor", "forward_dynamics"):
         ops = psm_dynamics.OPS[fname]
@@ -467,6 +477,7 @@ def ops_rows(rows: list[Row], machine: dict[str, Any], cores: int, ext: Any) -> 
             gflops = ops["flops_per_state"] / (r.us * 1e3)
             row[kind] = {"n": n, "us": r.us, "threads": nthreads, "gflops": gflops}
             if "GHz" in peak:
+                row[kind]["flops_per_cycle_per_thread"] = gflops / nthreads / peak["GHz"]
                 row[kind]["of_scalar_peak"] = gflops / (peak["scalar_gflops_per_core"] * nthreads)
                 row[kind]["of_vector_peak"] = gflops / (peak["vector_gflops_per_core"] * nthreads)
         out.append(row)
@@ -505,16 +516,17 @@ def format_report(report: Report) -> str:
     lines += ["", "Arithmetic per state (operations counted in the generated code) and the rate achieved:"]
     peak = cpu_peak(report.machine)
     if "GHz" in peak:
-        lines.append(f"  peak per core at {peak['GHz']:.2f} GHz: {peak['scalar_gflops_per_core']:.1f} GFLOP/s scalar "
-                     f"(2 FP ops/cycle, no FMA), {peak['scalar_fma_gflops_per_core']:.1f} with scalar FMA, "
-                     f"{peak['vector_gflops_per_core']:.1f} vector ({peak['vector_flops_per_cycle']} flops/cycle)")
+        lines.append(f"  peak per core at the nominal {peak['GHz']:.2f} GHz: {peak['scalar_gflops_per_core']:.1f} GFLOP/s "
+                     f"for scalar code ({peak['scalar_ops_per_cycle']} FP instructions/cycle), "
+                     f"{peak['vector_gflops_per_core']:.1f} for vector FMA ({peak['vector_flops_per_cycle']} flops/cycle)")
     for o in report.ops:
-        cells = [f"  {o['function']:<17} {o['flops_per_state']:>5} flops + {o['trig_per_state']} cos/sin per state "
-                 f"({o['flops_per_arm']} once per arm)"]
+        cells = [(f"  {o['function']:<17} {o['flops_per_state']:>5} flops + {o['trig_per_state']} cos/sin per state "
+                 f"({o['flops_per_arm']} once per arm)")]
         for kind in ("batched", "batched, 1 thread"):
             if kind in o:
                 x = o[kind]
-                share = (f", {100 * x['of_scalar_peak']:.0f}% of scalar peak, {100 * x['of_vector_peak']:.1f}% of vector"
+                share = (f" = {x['flops_per_cycle_per_thread']:.2f} flops/cycle/thread: {100 * x['of_scalar_peak']:.0f}% "
+                         f"of the scalar peak, {100 * x['of_vector_peak']:.1f}% of the vector peak"
                          if "of_scalar_peak" in x else "")
                 cells.append(f"{kind} ({x['threads']} thr) {x['us']:.3g} µs: {x['gflops']:.2f} GFLOP/s{share}")
         lines.append("; ".join(cells))

@@ -32,10 +32,12 @@ import numpy as np
 from dvrk_model import PSM, dvrk
 from dvrk_model import identify as idf
 from dvrk_model.links import default_links
-from dvrk_model.psm import ACTUATION_TERMS
+from dvrk_model.psm import ACTUATION_TERMS, Actuation
 
 SOURCE = ("WPI-AIM/dvrk_dynamics_identification, data/psm/measured_trajectory/one_results.csv "
           "(Wang et al., RA-L 4(4), 2019)")
+PRIOR = ("the representative cylinders of SPEC §11 (dvrk_model.links.default_links('dvrk')), zero friction "
+         "and rotor inertia; sigma = 0, g0 = the dVRK's (0, 0, -9.81) in its base frame")
 PERIOD = 1111                     # samples: one period of the 0.18 Hz excitation at 200 Hz
 FRICTION = {"none": (), "c+v+o": ("coulomb", "viscous", "offset"), "c+v+o+armature": ACTUATION_TERMS}
 PROCESSING = {"WPI-AIM (Ȳ of the filtered states)": idf.Processing(regressor_filter=False),
@@ -129,7 +131,9 @@ def defaults(rec: idf.Recording, period: int, write: str | None) -> list[str]:
     """The identified default set: SDP on the whole recording for PSM() (dvrk tree, σ = 0, dVRK gravity)."""
     opt = idf.Processing()
     samples = idf.process(rec, opt)
-    arm = PSM(g0=dvrk.g0_from_dvrk())
+    # the SDP's prior is fixed (the representative cylinders, no friction), not PSM()'s defaults:
+    # those become this very result, and regenerating must not depend on it
+    arm = PSM(links=default_links("dvrk"), g0=dvrk.g0_from_dvrk(), actuation=Actuation())
     t0 = time.perf_counter()
     fit = idf.identify(arm, samples, "sdp")
     wall = time.perf_counter() - t0
@@ -146,7 +150,9 @@ def defaults(rec: idf.Recording, period: int, write: str | None) -> list[str]:
              "  actuation: " + ", ".join(f"{t} {np.round(getattr(identified.actuation, t), 4).tolist()}"
                                          for t in ACTUATION_TERMS)]
     if write:
-        prov = idf.provenance(rec, fit, opt, ACTUATION_TERMS, source=SOURCE)
+        prov = idf.provenance(rec, fit, opt, ACTUATION_TERMS, source=SOURCE,
+                              command="python scripts/identify_dvrk.py --data PATH --write-defaults FILE")
+        prov["prior"] = PRIOR
         idf.save_identified(write, identified,
                             "dVRK Classic PSM, identified (physically consistent SDP) from the WPI-AIM recording "
                             "one_results.csv by scripts/identify_dvrk.py", prov)

@@ -59,6 +59,33 @@ LIMIT_ROWS = {"pin mimic: position limits = PSM.limits (dVRK values)", "pin mimi
 GENERATED = not C.generated_unavailable(PSM(backend="newton-euler"))
 
 
+@pytest.fixture(autouse=True)
+def _without_mujoco_rows(request, monkeypatch):
+    """The MuJoCo rows are proved (and shown to fail on tampered MJCFs) in tests/test_mjcf.py; here
+    the rows of the other readings are counted, so MuJoCo's are left out except where a test asks."""
+    if "with_mujoco" not in request.keywords:
+        monkeypatch.setattr(C, "mujoco_rows", lambda arm, states, mjcf_xml=None: [])
+        monkeypatch.setattr(C, "known_limitation_rows", lambda *a, **k: [])
+
+
+MUJOCO_ROWS = {f"MuJoCo MJCF --rigid: {r}" for r in (
+    "qacc (mj_forward) = PSM.forward_dynamics, relative", "mj_fullM projected = PSM.mass_matrix + armature",
+    "qfrc_bias - qfrc_gravcomp projected = PSM.rnea(q, qd, 0)", "tool_tip pose = X PSM.fk",
+    "joint ranges = PSM.limits (dVRK values), gravity = X g0", "motors (gear 1, ctrl/force range = effort limits)")}
+
+
+@pytest.mark.with_mujoco
+def test_mujoco_rows_join_the_check_and_the_urdf_route_is_reported_apart(capsys):
+    pytest.importorskip("mujoco", reason="MuJoCo (the sim extra) is not installed")
+    rows = C.run_checks(_ne(), samples=5, seed=0)
+    assert MUJOCO_ROWS <= {r.name for r in rows}
+    _assert_all_pass(rows)
+    assert C.main(["--samples", "3", "--quiet"]) == 0           # the failing URDF route is not counted
+    out = capsys.readouterr().out
+    assert "Known limitation (not counted): MuJoCo's own reading of the URDF" in out
+    assert "MuJoCo URDF (known limitation): qacc (mj_forward) = PSM.forward_dynamics, relative" in out
+
+
 def _expected(arm: PSM | None = None) -> set[str]:
     return EXPECTED_ROWS | (GENERATED_ROWS if not C.generated_unavailable(arm or PSM(backend="newton-euler")) else set())
 
@@ -558,8 +585,8 @@ def _bad_files(tmp: Path) -> None:
     (["--params", "{tmp}/wrongkey.toml"], "geometry.lenght: unknown key"),
     (["--params", "{tmp}/negative.toml"], "links"),
     (["--params", "{tmp}/missing.toml"], "cannot read parameter file"),
-    (["--robot", "ur5", "--urdf", "x.urdf"], "--robot cannot be combined with --urdf, --params or --bodies"),
-    (["--robot", "ur5", "--bodies", "notes"], "--robot cannot be combined with --urdf, --params or --bodies"),
+    (["--robot", "ur5", "--urdf", "x.urdf"], "--robot cannot be combined with --urdf, --params, --bodies or --mjcf"),
+    (["--robot", "ur5", "--bodies", "notes"], "--robot cannot be combined with --urdf, --params, --bodies or --mjcf"),
 ])
 def test_cli_bad_input_exits_2_with_one_line(tmp_path, capsys, args, message):
     _bad_files(tmp_path)
@@ -631,7 +658,7 @@ def test_subprocess_run():
         proc = subprocess.run([sys.executable, "-m", "dvrk_model.check", "--samples", "10", "--bodies", bodies],
                               check=False, capture_output=True, text=True, timeout=120, env=env, cwd=ROOT)
         assert proc.returncode == 0, proc.stdout + proc.stderr
-        n = len(_expected())
+        n = len(_expected()) + (len(MUJOCO_ROWS) if C.mujoco_available() else 0)
         assert f"checks: {n} of {n} pass" in proc.stdout
     bad = subprocess.run([sys.executable, "-m", "dvrk_model.check", "--urdf", "/no/such.urdf"],
                          check=False, capture_output=True, text=True, timeout=120, env=env)

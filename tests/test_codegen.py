@@ -24,8 +24,15 @@ import pytest
 from _helpers import EXACT, assert_close, random_geometry, random_inertial
 
 from dvrk_model import PSM, codegen
-from dvrk_model.codegen import (GENERATED_DIR, GENERATED_FILES, GeneratedDynamics, compiled_status, parameter_names,
-                                parameter_units, params_of)
+from dvrk_model.codegen import (
+    GENERATED_DIR,
+    GENERATED_FILES,
+    GeneratedDynamics,
+    compiled_status,
+    parameter_names,
+    parameter_units,
+    params_of,
+)
 from dvrk_model.generated import psm_dynamics
 from dvrk_model.model import BODY_SETS, N_ACTUATED, psm_bodies
 from dvrk_model.psm import Actuation
@@ -132,7 +139,7 @@ def test_the_generated_code_reads_the_one_definition(monkeypatch, tmp_path):
     """Change one DH constant of one body (the second loop's offset along the pitch axis): `--check` fails,
     the committed module is refused (never silently wrong), the hand-written backend sees the change at once,
     and regenerated code (numpy and C) sees it too."""
-    import dvrk_model.model as model
+    from dvrk_model import model
 
     rng = np.random.default_rng(SEED)
     st = _states(rng, 6)

@@ -23,7 +23,7 @@ from _helpers import EXACT_LOOSE, assert_close
 
 from dvrk_model import PSM, dvrk
 from dvrk_model import identify as idf
-from dvrk_model.links import pseudo_inertia
+from dvrk_model.links import default_links, pseudo_inertia
 from dvrk_model.model import N_ACTUATED
 from dvrk_model.psm import ACTUATION_TERMS, Actuation
 
@@ -50,13 +50,16 @@ Z_MAX = 4.5                     # |β̂ − β| / std for 26 estimates: P(any > 
 Z_RMS = (0.3, 2.0)              # the RMS of the z-scores: the stated std neither too small nor inflated
 SDP_MARGIN = 0.05               # SDP held-out error ≤ (1 + margin) × OLS's (+ SDP_ATOL)
 SDP_ATOL = 1e-3
+SOLVER_RTOL = 1e-5              # two solves of the same SDP (Clarabel's tolerances ~1e-8 on a scaled problem)
 EIG_RTOL = 1e-3                 # pseudo-inertia eigenvalues ≥ eps (1 − rtol): the solver's tolerance
 FD_TRAJ = 2e-3                  # central differences of the written trajectory vs its velocities, relative to the limit
 
 
 # ---- the simulation ------------------------------------------------------------------------------
 def truth_arm(bodies: str = "dvrk") -> PSM:
-    return PSM(bodies=bodies, g0=dvrk.g0_from_dvrk(), actuation=TRUTH_ACTUATION, backend=BACKEND)
+    """The simulated arm: the representative cylinders (whatever PSM()'s defaults), known friction."""
+    return PSM(links=default_links(bodies), bodies=bodies, g0=dvrk.g0_from_dvrk(), actuation=TRUTH_ACTUATION,
+               backend=BACKEND)
 
 
 def simulate(arm: PSM, n: int = N_SIM, seed: int = SEED, noise: bool = True):
@@ -416,9 +419,12 @@ def test_cli_fit_writes_a_parameter_file_load_params_reads(tmp_path, wpi_file, f
     if "actuation" not in getattr(params, "TOP_KEYS", ()):
         pytest.skip("waits for the parameter-file format with bodies and [actuation] (params.py)")
     loaded = params.load_params(out)
-    assert loaded.n == arm.n
-    sdp = fits[0]["sdp"]           # the same samples (1600 fitted) and the same problem
-    assert_close(sdp.base.beta(loaded.parameters), sdp.beta, rtol=1e-4, atol=1e-6, what="β of the file")
+    assert loaded.n == arm.n and loaded.body_set == "dvrk"
+    assert loaded.provenance["recording"] == "sim.csv" and loaded.provenance["method"] == "sdp"
+    # the same problem in the library: the 1600 samples before the held-out 400, PSM()'s prior
+    train = fits[1]
+    sdp = idf.identify(PSM(g0=dvrk.g0_from_dvrk(), backend=BACKEND), train, "sdp")
+    assert_close(sdp.base.beta(loaded.parameters), sdp.beta, rtol=SOLVER_RTOL, atol=1e-9, what="β of the file")
 
 
 def test_cli_predict_contract(tmp_path, wpi_file, noisy, arm):

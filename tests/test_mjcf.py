@@ -21,13 +21,13 @@ import numpy as np
 import pytest
 from _helpers import EXACT, assert_close, random_links, reference_psm
 
+from dvrk_model import Geometry
+from dvrk_model import mjcf as M
+from dvrk_model.psm import Actuation
+from dvrk_model.simulate import ComputedTorque, Sinusoid, ZeroTorque, simulate
+
 mujoco = pytest.importorskip("mujoco", reason="MuJoCo is not installed (pip install mujoco, or dvrk-model[sim]); "
                                               "the MJCF's dynamics cannot be checked without it")
-
-from dvrk_model import Geometry  # noqa: E402
-from dvrk_model import mjcf as M  # noqa: E402
-from dvrk_model.psm import Actuation  # noqa: E402
-from dvrk_model.simulate import ComputedTorque, Sinusoid, ZeroTorque, simulate  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMITTED = ROOT / "mjcf" / "psm.xml"
@@ -163,7 +163,10 @@ def test_qacc_mass_matrix_bias_and_tool_pose_equal_the_model(bodies):
     for i in range(len(q)):
         jv = _set(m, d, q[i], qd[i], tau[i])
         worst = max(worst, _rel(SIGNS * d.qacc[jv], fd[i]))
-        mujoco.mj_fullM(m, d, Mfull)
+        try:
+            mujoco.mj_fullM(m, d, Mfull)                            # MuJoCo 4
+        except TypeError:
+            mujoco.mj_fullM(m, Mfull, d.qM)                         # MuJoCo 3
         S = np.diag(SIGNS)
         assert_close(S @ Mfull[np.ix_(jv, jv)] @ S, B[i], atol=EXACT, what="mj_fullM vs PSM.mass_matrix")
         assert_close(SIGNS * (d.qfrc_bias - d.qfrc_gravcomp)[jv], h[i], atol=10 * EXACT,
@@ -232,10 +235,10 @@ def test_motors_zero_control_is_zero_force_and_ctrl_is_the_effort():
     q, qd, _ = _states(arm, 10, rng)
     tau = rng.uniform(-1, 1, (10, 3))                                   # within the effort limits
     for i in range(len(q)):
-        jv = _set(m, d, q[i], qd[i])
+        _set(m, d, q[i], qd[i])
         assert not d.qfrc_actuator.any()
         a0 = d.qacc.copy()
-        jv = _set(m, d, q[i], qd[i], tau[i])
+        _set(m, d, q[i], qd[i], tau[i])
         a_applied = d.qacc.copy()
         d.qfrc_applied[:] = 0.0
         d.ctrl[[m.actuator(n).id for n in ("yaw", "pitch", "insertion")]] = SIGNS * tau[i]
@@ -332,8 +335,9 @@ def test_mujoco_reading_the_urdf_is_wrong_known_limitation():
     by = {r.name.split(": ", 1)[1]: r for r in rows}
     assert by["qacc (mj_forward) = PSM.forward_dynamics, relative"].error > 0.1
     assert by["coupled joints' qacc = multiplier x driver's"].error > 1.0
-    for key in ("mj_fullM projected = PSM.mass_matrix + armature", "qfrc_bias - qfrc_gravcomp projected = "
-                "PSM.rnea(q, qd, 0)", "tool_tip pose = X PSM.fk", "joint ranges = PSM.limits (dVRK values)"):
+    for key in ("mj_fullM projected = PSM.mass_matrix + armature",
+                "qfrc_bias - qfrc_gravcomp projected = PSM.rnea(q, qd, 0)",
+                "tool_tip pose = X PSM.fk", "joint ranges = PSM.limits (dVRK values), gravity = X g0"):
         assert by[key].passed, (key, by[key].error)
 
 
@@ -391,7 +395,7 @@ def test_render_offscreen_or_skip_cleanly(tmp_path):
     for gl in ("egl", "osmesa"):
         env = dict(os.environ, MUJOCO_GL=gl)
         p = subprocess.run([sys.executable, "-m", "dvrk_model.mjcf", "--render", str(out)], env=env,
-                           capture_output=True, text=True, timeout=300)
+                           capture_output=True, text=True, timeout=300, check=False)
         if p.returncode == 0:
             break
         reasons.append(f"{gl}: {p.stderr.strip()[-200:]}")

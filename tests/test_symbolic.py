@@ -113,7 +113,7 @@ def test_dh_table_is_exact_at_home():
     """Symbolic home pose: the constraint angles of SPEC §4–§5 appear exactly (π/2, σ, γ); floats become
     exact rationals."""
     s = S.make_symbols("dvrk")
-    b, e, sigma, gamma = s.geometry
+    b, _e, sigma, gamma = s.geometry
     tab = S.dh_table(s).tolist()
     home = [[sp.sympify(x).subs(dict.fromkeys(s.qbar, 0)) for x in row] for row in tab]
     assert home[1][1] == sp.pi + gamma and home[2][1] == sigma - gamma - sp.pi / 2 and home[3][1] == -sigma
@@ -169,7 +169,7 @@ def test_substituted_equations_equal_psm():
 
 def test_derivation_follows_the_definition(monkeypatch):
     """The cache is keyed by the bodies: a changed DH constant is derived afresh and shows in τ̄."""
-    import dvrk_model.model as model
+    from dvrk_model import model
 
     before = S.derive("dvrk")
     monkeypatch.setattr(model, "PITCH_AXIS_OFFSET", 0.04)
