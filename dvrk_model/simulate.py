@@ -1222,15 +1222,17 @@ def _parser() -> argparse.ArgumentParser:
 
 def _plant(args: argparse.Namespace) -> PSM:
     """The simulated arm from ``--params``, ``--bodies``, ``--g0``, ``--no-gravity``."""
+    backend = args.backend if args.backend in PSM_BACKENDS else "auto"
     if args.params is not None:
         from .params import load_params
 
         arm = load_params(args.params)
     else:
-        arm = PSM(bodies=args.bodies or "dvrk")
+        arm = PSM(bodies=args.bodies or "dvrk", backend=backend)
     if args.no_gravity or args.g0 is not None:
         g0 = (0.0, 0.0, 0.0) if args.no_gravity else args.g0
-        arm = PSM(arm.geometry, arm.links, g0, arm.limits, bodies=arm.body_set, actuation=arm.actuation)
+        arm = PSM(arm.geometry, arm.links, g0, arm.limits, bodies=arm.body_set, actuation=arm.actuation,
+                  backend=backend)
     return arm
 
 

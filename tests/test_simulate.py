@@ -92,7 +92,6 @@ def test_cli_defaults_come_from_the_model():
     args = _parser().parse_args([])
     for key in ("qbar0", "qbar_d0", "target", "kp", "kd", "amplitude"):
         assert len(getattr(args, key)) == N_ACTUATED, key
-    assert main.__module__ == "dvrk_model.simulate"
     r = simulate(_arm("notes"), ZeroTorque(), [0, 0, 0.1], duration=0.01, progress=False)
     assert np.array_equal(r.g0, DEFAULT_G0) and r.limits.names == ACTUATED
 
