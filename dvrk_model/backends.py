@@ -6,15 +6,19 @@ Two evaluations of the same equations (SPEC §8, §12, §13), equal to ~1e-12 (`
   :mod:`dvrk_model.newton_euler` on the arm's tree, projected with A (:mod:`dvrk_model.dynamics`).
   The reference: readable against SPEC §7 and §12, and what every other path is tested against.
 - :class:`dvrk_model.codegen.GeneratedDynamics` (``"generated"``): the closed forms generated
-  from that recursion; much faster (``scripts/bench_dynamics.py``).
+  from that recursion, evaluated by the compiled extension built from the generated C
+  (``"compiled"``: a C loop over the batch, no Python per state) where it was built at install,
+  else by the generated numpy/math module; much faster (``scripts/bench_dynamics.py``).
 
 Both implement :class:`Evaluator`: methods that take *validated* q̄-space arrays (..., 3)
 (``PSM`` validates once, then calls its evaluator; no per-method branching) and return
 the results of :class:`dvrk_model.PSM`'s methods of the same names.
 
-``PSM(backend="auto")`` (the default) takes ``"generated"`` when the generated module is
+``PSM(backend="auto")`` (the default) takes the generated code when the generated module is
 installed and was generated for this arm's tree, else ``"newton-euler"``; a missing module
-is said once (a warning). ``backend="generated"`` raises when it cannot be had. This module
+is said once (a warning), and so is a missing extension. ``PSM.backend`` says which path runs:
+``"compiled"``, ``"generated"`` (numpy/math) or ``"newton-euler"``. ``backend="generated"`` raises
+when the generated code cannot be had, ``backend="compiled"`` also when the extension is missing. This module
 imports numpy only (through its imports).
 
 >>> from dvrk_model import PSM
@@ -23,7 +27,7 @@ imports numpy only (through its imports).
 >>> PSM(backend="fast")
 Traceback (most recent call last):
 ...
-ValueError: backend must be one of 'auto', 'generated', 'newton-euler'; got 'fast'
+ValueError: backend must be one of 'auto', 'compiled', 'generated', 'newton-euler'; got 'fast'
 """
 
 from __future__ import annotations
@@ -39,7 +43,7 @@ from .psm import actuation_regressor
 
 __all__ = ["BACKENDS", "Evaluator", "NewtonEuler", "generated_available", "select"]
 
-BACKENDS = ("auto", "generated", "newton-euler")
+BACKENDS = ("auto", "compiled", "generated", "newton-euler")
 _GENERATED = "dvrk_model.generated.psm_dynamics"
 _warned: set[str] = set()
 
@@ -134,7 +138,7 @@ def select(arm: Any, backend: str) -> Evaluator:
     if backend == "newton-euler":
         return NewtonEuler(arm)
     if not generated_available():
-        if backend == "generated":
+        if backend in ("generated", "compiled"):
             raise ValueError(f"backend='generated' needs {_GENERATED}, which is not installed; "
                              "regenerate it with `python -m dvrk_model.codegen` or use backend='newton-euler'")
         if "missing" not in _warned:
@@ -146,7 +150,13 @@ def select(arm: Any, backend: str) -> Evaluator:
 
     reason = GeneratedDynamics.unsupported(arm)
     if reason:
-        if backend == "generated":
-            raise ValueError(f"backend='generated' cannot evaluate this arm: {reason}; use backend='newton-euler'")
+        if backend in ("generated", "compiled"):
+            raise ValueError(f"backend={backend!r} cannot evaluate this arm: {reason}; use backend='newton-euler'")
         return NewtonEuler(arm)
-    return GeneratedDynamics(arm)
+    ev = GeneratedDynamics(arm)
+    if backend == "compiled" and not ev.compiled:
+        from .codegen import compiled_status
+
+        raise ValueError(f"backend='compiled' needs the compiled extension: {compiled_status()[1]}; "
+                         "reinstall with a C compiler (pip install .) or use backend='generated'")
+    return ev

@@ -522,14 +522,14 @@ def generated_rows(arm: PSM, states: States, generated: Any = None) -> list[Chec
 
 
 # ---- command line -------------------------------------------------------------------------------
-def _read_urdf(path: str) -> str:
+def _read_urdf(path: str, what: str = "URDF") -> str:
+    """The text of a URDF (or MJCF) file, at most the ``urdf_bytes`` limit (README "Input limits")."""
+    from ._io import read_text_limited
+
     try:
-        with open(path, encoding="utf-8") as fh:
-            return fh.read()
-    except FileNotFoundError:
-        raise UrdfError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UrdfError(f"{path}: cannot read ({getattr(exc, 'strerror', None) or exc})") from None
+        return read_text_limited(path, "urdf_bytes", what=what)
+    except ValueError as exc:
+        raise UrdfError(str(exc)) from None
 
 
 def _robot_rows(name: str, samples: int, seed: int) -> list[CheckRow]:
@@ -568,6 +568,16 @@ def main(argv: list[str] | None = None) -> int:
         return int(exc.code or 0)
     progress = not args.quiet and sys.stderr.isatty()
     skipped: dict[str, str] = {}
+    from ._cli import require
+    from ._limits import check_limit
+
+    try:
+        check_limit("samples", args.samples, "--samples")
+        require("pinocchio", package="pin", purpose=parser.prog)
+        require("yourdfpy", purpose=parser.prog)
+    except ValueError as exc:
+        print(f"{parser.prog}: error: {exc}", file=sys.stderr)
+        return 2
     limitations: list[CheckRow] = []
     try:
         if args.robot is not None:
@@ -586,7 +596,7 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 arm = PSM(bodies=args.bodies or "dvrk", backend="newton-euler")
             urdf_xml = _read_urdf(args.urdf) if args.urdf else None
-            mjcf_xml = _read_urdf(args.mjcf) if args.mjcf else None
+            mjcf_xml = _read_urdf(args.mjcf, "MJCF") if args.mjcf else None
             rows = run_checks(arm, urdf_xml, args.samples, args.seed, progress, names=args.names, mjcf_xml=mjcf_xml)
             reason = generated_unavailable(arm)
             if reason:
@@ -618,4 +628,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from ._cli import run_main
+
+    raise SystemExit(run_main(main))

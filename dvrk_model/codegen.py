@@ -60,7 +60,7 @@ from typing import Any
 import numpy as np
 
 from ._cli import OneLineParser
-from ._io import atomic_write_text
+from ._io import atomic_write_files
 from .model import ACTUATED, EFFORT_UNITS, N_ACTUATED, UNITS, psm_bodies
 from .newton_euler import N_BODY_PARAMETERS
 from .psm import ACTUATION_TERMS
@@ -208,8 +208,11 @@ def _say_once(key: str, text: str) -> None:
 
 def compiled_status(module: Any = None) -> tuple[Any, str]:
     """``(extension, "")`` when the compiled extension is importable and built from ``module``'s C,
-    else ``(None, why not)``."""
+    else ``(None, why not)``. ``DVRK_MODEL_NO_EXTENSION=1`` in the environment disables it (the numpy
+    path, e.g. to run the tests on it)."""
     mod = _load_module(module)
+    if os.environ.get("DVRK_MODEL_NO_EXTENSION", "").strip() not in ("", "0"):
+        return None, "the compiled extension is disabled (DVRK_MODEL_NO_EXTENSION is set)"
     if module is not None and module is not sys.modules.get(_MODULE):
         return None, "the compiled extension belongs to the installed module, not to this one"
     try:
@@ -313,6 +316,8 @@ class GeneratedDynamics:
                 self._ext = ext.Kernels(np.ascontiguousarray(self.params), cols)
         #: True when the compiled extension evaluates (else the generated numpy/math module)
         self.compiled = self._ext is not None
+        #: what PSM.backend reports: "compiled" (the extension) or "generated" (numpy/math)
+        self.name = "compiled" if self.compiled else "generated"
         #: the compiled single-state functions (``single.rnea(qbar, qbar_d, qbar_dd)`` …): each returns the
         #: result, or None unless every argument is one finite state (3,) and the result is finite; or None
         self.single = self._ext
@@ -1064,7 +1069,8 @@ static int read_state(PyObject *o, double x[PSM_NQ])
         PyArrayObject *a = (PyArrayObject *)o;
         const char *data;
         npy_intp stride;
-        if (PyArray_TYPE(a) != NPY_DOUBLE || PyArray_NDIM(a) != 1 || PyArray_DIM(a, 0) != PSM_NQ)
+        if (PyArray_TYPE(a) != NPY_DOUBLE || !PyArray_ISNOTSWAPPED(a) || PyArray_NDIM(a) != 1
+            || PyArray_DIM(a, 0) != PSM_NQ)
             return 0;
         data = PyArray_BYTES(a);
         stride = PyArray_STRIDE(a, 0);
@@ -1076,7 +1082,7 @@ static int read_state(PyObject *o, double x[PSM_NQ])
             return 0;
         items = PySequence_Fast_ITEMS(o);
         for (i = 0; i < PSM_NQ; ++i) {
-            if (PyFloat_CheckExact(items[i]))
+            if (PyFloat_Check(items[i]))              /* floats and numpy float64 scalars */
                 x[i] = PyFloat_AS_DOUBLE(items[i]);
             else if (PyLong_CheckExact(items[i])) {
                 x[i] = PyLong_AsDouble(items[i]);
@@ -1114,9 +1120,10 @@ static double *batch_array(PyObject *o, const char *what, npy_intp n, npy_intp c
         return NULL;
     }
     a = (PyArrayObject *)o;
-    if (PyArray_TYPE(a) != NPY_DOUBLE || PyArray_NDIM(a) != 2 || !PyArray_IS_C_CONTIGUOUS(a)
+    if (PyArray_TYPE(a) != NPY_DOUBLE || !PyArray_ISNOTSWAPPED(a) || !PyArray_ISALIGNED(a)
+        || PyArray_NDIM(a) != 2 || !PyArray_IS_C_CONTIGUOUS(a)
         || PyArray_DIM(a, 1) != cols || !(PyArray_DIM(a, 0) == n || (!exact && PyArray_DIM(a, 0) == 1))) {
-        PyErr_Format(PyExc_ValueError, "%s must be a C-contiguous float64 array of shape (%ld, %ld)%s",
+        PyErr_Format(PyExc_ValueError, "%s must be a C-contiguous, aligned, native float64 array of shape (%ld, %ld)%s",
                      what, (long)n, (long)cols, exact ? "" : " or (1, cols)");
         return NULL;
     }
@@ -1557,9 +1564,8 @@ def main(argv: list[str] | None = None) -> int:
                   file=sys.stderr)
             return 1
     else:
-        try:
-            for name, text in files.items():
-                atomic_write_text(out / name, text)
+        try:       # the set is replaced as a whole or not at all (rolled back on failure or Ctrl-C)
+            atomic_write_files({out / name: text for name, text in files.items()})
         except (OSError, ValueError) as exc:
             print(f"error: cannot write into {str(out)!r}: {exc}", file=sys.stderr)
             return 2
@@ -1576,4 +1582,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from ._cli import run_main
+
+    raise SystemExit(run_main(main))

@@ -729,9 +729,26 @@ def _ls(Wb: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return beta, y - Wb @ beta
 
 
+def translating_links(arm: PSM, samples: int = 16, seed: int = 0) -> list[int]:
+    """Bodies that translate with the parallelogram: revolute, their frame's rotation relative to the
+    yaw link's frame (frame 1) constant over q̄, and their z axis along the pitch axis z_1 — the
+    notes' ``pitch_bottom`` and the dVRK tree's ``pitch_top``. Found numerically from the frames."""
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(-1, 1, (samples, N_ACTUATED))
+    F = arm.body_frames(q)
+    R1 = F[:, 1, :3, :3]
+    out = []
+    for k, body in enumerate(arm.bodies[1:], start=1):
+        rel = np.swapaxes(R1, -1, -2) @ F[:, k + 1, :3, :3]
+        if body.joint == "R" and np.abs(rel - rel[0]).max() < 1e-12 and np.abs(rel[0][:, 2] - [0, 0, 1]).max() < 1e-12:
+            out.append(k)
+    return out
+
+
 def identify(arm: PSM, samples: Samples, method: str = "sdp", terms: Sequence[str] = ACTUATION_TERMS, *,
              base: BaseParameters | None = None, eps: float = PSEUDO_INERTIA_EPS,
-             regularization: float = SDP_REGULARIZATION, prior: Any = None, solver: str = "CLARABEL") -> Fit:
+             regularization: float = SDP_REGULARIZATION, prior: Any = None, solver: str = "CLARABEL",
+             symmetric_links: bool = True) -> Fit:
     """Fit ``arm``'s parameters to processed samples (SPEC §13).
 
     ``method``: ``"ols"`` ``β̂ = argmin ‖W_b β − τ‖²``; ``"wls"`` the same with the rows of joint j
@@ -741,6 +758,12 @@ def identify(arm: PSM, samples: Samples, method: str = "sdp", terms: Sequence[st
     armature ≥ 0 (physically consistent; cvxpy with ``solver``). ``terms``: the actuation terms
     fitted (the others are zero). ``prior``: parameters (p,) that the regularisation λ =
     ``regularization`` pulls the unidentifiable directions toward (default ``arm.parameters``).
+    ``symmetric_links`` (sdp): the links that translate with the parallelogram
+    (:func:`translating_links`) have their centre of mass on their link line in the
+    parallelogram's plane (first moment ``my = 0`` in their DH frame), as straight symmetric links
+    do. That in-plane offset is one base parameter of its own (measured on the recording: a few
+    1e-4 kg·m, within its standard deviation), and without it the arm folds exactly into a
+    3-joint MuJoCo tree (:mod:`dvrk_model.mjcf`); ``False`` leaves it free.
 
     Standard deviations: ``σ² (W_bᵀ W_b)⁻¹`` (weighted for wls/sdp), with σ² the residual variance
     divided by the filter's noise bandwidth κ (:attr:`Samples.noise_bandwidth`): the filtered
@@ -783,8 +806,10 @@ def identify(arm: PSM, samples: Samples, method: str = "sdp", terms: Sequence[st
     std = np.sqrt(np.diag(cov))
     params, desc = None, "numpy.linalg.lstsq"
     if method == "sdp":
+        zero = [N_BODY_PARAMETERS * k + 2 for k in translating_links(arm)] if symmetric_links else []
         params, solve_time, desc = _sdp(arm, bp, Wb, y, np.tile(weights, samples.n), terms, eps, regularization,
-                                        arm.parameters if prior is None else np.asarray(prior, dtype=float), solver)
+                                        arm.parameters if prior is None else np.asarray(prior, dtype=float), solver,
+                                        zero)
         beta = bp.beta(params)
     tau_hat = (Wb @ beta).reshape(-1, N_ACTUATED)
     return Fit(method, bp, beta, std, params, sigma, relative_errors(samples.tau, tau_hat), cond, rank,
@@ -804,7 +829,8 @@ _PSEUDO_BASIS = np.array([pseudo_inertia(e) for e in np.eye(N_BODY_PARAMETERS)])
 
 
 def _sdp(arm: PSM, bp: BaseParameters, Wb: np.ndarray, y: np.ndarray, w: np.ndarray, terms: Sequence[str],
-         eps: float, lam: float, prior: np.ndarray, solver: str) -> tuple[np.ndarray, float, str]:
+         eps: float, lam: float, prior: np.ndarray, solver: str,
+         zero: Sequence[int] = ()) -> tuple[np.ndarray, float, str]:
     """The physically consistent fit: see :func:`identify`. Returns (π̂, solve time, solver text)."""
     cp = _need_cvxpy()
     from scipy.linalg import qr
@@ -828,6 +854,7 @@ def _sdp(arm: PSM, bp: BaseParameters, Wb: np.ndarray, y: np.ndarray, w: np.ndar
                 cons.append(pi[i] == 0)
             elif t != "offset":
                 cons.append(pi[i] >= 0)
+    cons += [pi[i] == 0 for i in zero]
     objective = cp.sum_squares(R @ bp.E @ pi - z) / rows + lam * cp.sum_squares(pi - prior)
     prob = cp.Problem(cp.Minimize(objective), cons)
     try:
@@ -848,6 +875,7 @@ def _sdp(arm: PSM, bp: BaseParameters, Wb: np.ndarray, y: np.ndarray, w: np.ndar
                 out[i] = 0.0
             elif t != "offset":
                 out[i] = max(out[i], 0.0)
+    out[list(zero)] = 0.0
     st = float(stats.solve_time) if stats.solve_time is not None else math.nan
     return out, st, f"cvxpy {cp.__version__} + {solver}, {stats.num_iters} iterations, status {prob.status}"
 
@@ -1111,21 +1139,33 @@ def optimise_excitation(arm: PSM, harmonics: int = DEFAULT_HARMONICS, base_frequ
         c = excitation_cond(arm, bp, *traj(x))
         return math.log(c) if math.isfinite(c) else 1e3
 
+    coulomb = arm.actuation.coulomb
+
     def cons(x: np.ndarray) -> np.ndarray:
         q, qd, qdd = traj(x)
-        tau = arm.actuator_forces(q, qd, qdd)
+        # efforts bounded smoothly: Coulomb friction at its worst sign, |τ − f_c sign(q̇)| + f_c
+        bound = np.abs(arm.actuator_forces(q, qd, qdd) - coulomb * np.sign(qd)) + coulomb
         return np.concatenate([(1 - ((q - mid) / half) ** 2).ravel(), (1 - (qd / vel) ** 2).ravel(),
-                               (1 - (qdd / acc) ** 2).ravel(), (1 - (tau / eff) ** 2).ravel()])
+                               (1 - (qdd / acc) ** 2).ravel(), (1 - (bound / eff) ** 2).ravel()])
+
+    # SLSQP may wander off (a step far outside the limits): keep the best iterate (nearly) within
+    # them; the scaling below then makes every limit hold exactly on the dense sampling
+    kept = {"z": x0 / D, "f": cost(x0 / D)}
+
+    def keep_best(z: np.ndarray) -> None:
+        if np.min(cons(z)) >= -1e-3:
+            fz = cost(z)
+            if fz < kept["f"]:
+                kept.update(z=np.array(z), f=fz)
 
     res = minimize(cost, x0 / D, method="SLSQP", constraints=[{"type": "ineq", "fun": cons}],
-                   options={"maxiter": maxiter, "ftol": 1e-6})
-    q0, a, b = _coefficients(res.x * D, L)
-    if not np.all((q0 > lim.lower) & (q0 < lim.upper)):
-        q0, a, b = best
+                   options={"maxiter": maxiter, "ftol": 1e-6}, callback=keep_best)
+    keep_best(res.x)
+    q0, a, b = _coefficients(kept["z"] * D, L)
     s = _scale_into_limits(arm, lim, q0, a, b, f, t_dense, 1.0, t_coarse=t_opt)[:, None]
     a, b = s * a, s * b
     cond = excitation_cond(arm, bp, *fourier_trajectory(t_dense, q0, a, b, f))
-    if not cond < float(np.min(random_cond)):     # the optimiser made it worse (e.g. after scaling): keep the start
+    if not cond < float(np.min(random_cond)):     # no better than the start after all (e.g. after scaling)
         q0, a, b = best
         cond = float(np.min(random_cond))
     ratios = lim.ratios(arm, *fourier_trajectory(t_dense, q0, a, b, f))
@@ -1291,7 +1331,7 @@ def _terms_arg(text: str) -> tuple[str, ...]:
 
 
 def _add_data(p: argparse.ArgumentParser) -> None:
-    from ._cli import nonneg_int, positive_float
+    from ._cli import finite_float, nonneg_int, positive_float
 
     p.add_argument("--data", required=True, metavar="FILE", help="the recording (dVRK conventions)")
     p.add_argument("--format", choices=FORMATS, default="wpi",
@@ -1301,7 +1341,7 @@ def _add_data(p: argparse.ArgumentParser) -> None:
                    help="sampling rate (default: 200 Hz for wpi; the t column for csv)")
     p.add_argument("--order", type=nonneg_int, default=DEFAULT_ORDER,
                    help=f"Butterworth order, applied forwards and backwards (default {DEFAULT_ORDER})")
-    p.add_argument("--cutoff", type=float, default=DEFAULT_CUTOFF, metavar="HZ",
+    p.add_argument("--cutoff", type=finite_float, default=DEFAULT_CUTOFF, metavar="HZ",
                    help=f"low-pass cutoff; 0 = no filter (default {DEFAULT_CUTOFF:g} Hz)")
     p.add_argument("--edge", type=nonneg_int, default=DEFAULT_EDGE,
                    help=f"samples dropped at each end after filtering (default {DEFAULT_EDGE})")
@@ -1321,7 +1361,7 @@ def _add_backend(p: argparse.ArgumentParser) -> None:
 
 
 def _parser() -> argparse.ArgumentParser:
-    from ._cli import OneLineParser, nonneg_int, positive_float
+    from ._cli import OneLineParser, finite_float, nonneg_int, positive_float
 
     top = OneLineParser(prog=PROG, description="Identify the PSM's dynamics from a dVRK recording (SPEC §13): "
                         "fit parameters, predict efforts, design an excitation trajectory.")
@@ -1369,7 +1409,7 @@ def _parser() -> argparse.ArgumentParser:
                    metavar=("YAW", "PITCH", "INS"), help="rad/s, rad/s, m/s (default %(default)s)")
     e.add_argument("--max-acceleration", type=positive_float, nargs=3, default=DEFAULT_MAX_ACCELERATION,
                    metavar=("YAW", "PITCH", "INS"), help="rad/s², rad/s², m/s² (default %(default)s)")
-    e.add_argument("--margin", type=float, default=DEFAULT_MARGIN,
+    e.add_argument("--margin", type=finite_float, default=DEFAULT_MARGIN,
                    help=f"fraction of each position range and effort limit kept free (default {DEFAULT_MARGIN:g})")
     e.add_argument("--seed", type=nonneg_int, default=0, help="seed of the random starts (default 0)")
     e.add_argument("--random", type=nonneg_int, default=10, help="random trajectories compared (default 10)")

@@ -27,9 +27,13 @@ import numpy as np
 from ._validate import as_finite_scalar, as_float_array
 
 __all__ = ["LinkInertial", "cylinder_inertial", "stack_inertials", "stack_parameters", "default_links",
-           "pseudo_inertia", "is_physical", "DEFAULT_LINKS_FILE"]
+           "identified_defaults", "pseudo_inertia", "is_physical", "DEFAULT_LINKS_FILE", "IDENTIFIED_FILE",
+           "PARAMETER_SETS"]
 
 DEFAULT_LINKS_FILE = "default_links.json"
+IDENTIFIED_FILE = "identified_params.toml"
+#: Named parameter sets: identified from a real arm (dVRK bodies), or SPEC §11's representative cylinders.
+PARAMETER_SETS = ("identified", "representative")
 _SYM_RTOL = 1e-9     # relative asymmetry accepted in an inertia tensor (rounding in files)
 _TRI_RTOL = 1e-12    # relative slack in the triangle inequality (flat bodies reach equality)
 
@@ -207,3 +211,30 @@ def default_links(bodies: str = "dvrk") -> tuple[LinkInertial, ...]:
     keys = ("name", "mass", "com", "inertia")   # the file also records each body and its segment
     return tuple(LinkInertial.from_dict({k: d[k] for k in keys}, f"links[{i}]")
                  for i, d in enumerate(sets[bodies]))
+
+
+_IDENTIFIED: dict[str, Any] = {}
+
+
+def identified_defaults() -> tuple[tuple[LinkInertial, ...], dict[str, np.ndarray], dict[str, Any]]:
+    """The parameters identified from a real dVRK Classic PSM, for the ``"dvrk"`` bodies (package data).
+
+    Returns ``(links, actuation, provenance)``: one :class:`LinkInertial` per body of the
+    ``"dvrk"`` set (in its DH frame), the actuation terms ``{"coulomb": (3,), "viscous": …,
+    "offset": …, "armature": …}`` in home coordinates, and the file's provenance table (which
+    recording, method, options). Written by ``scripts/identify_dvrk.py --write-defaults``
+    (physically consistent SDP, :mod:`dvrk_model.identify`); the recording itself is not in the
+    package. Cached; read with the standard library's TOML parser.
+    """
+    if not _IDENTIFIED:
+        try:
+            import tomllib
+        except ModuleNotFoundError:                      # Python 3.10
+            import tomli as tomllib
+        data = tomllib.loads(resources.files("dvrk_model").joinpath("data", IDENTIFIED_FILE).read_text())
+        links = tuple(LinkInertial(d["mass"], d["com"], d["inertia"], name) for name, d in data["links"].items())
+        act = data["actuation"]
+        terms = {t: np.array([act[j][t] for j in act]) for t in ("coulomb", "viscous", "offset", "armature")}
+        _IDENTIFIED.update(links=links, actuation=terms, provenance=data.get("provenance", {}),
+                           names=tuple(data["links"]))
+    return _IDENTIFIED["links"], {k: v.copy() for k, v in _IDENTIFIED["actuation"].items()}, _IDENTIFIED["provenance"]

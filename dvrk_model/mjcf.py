@@ -1194,6 +1194,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{parser.prog}: error: give -o/--output PATH (and/or --render PNG) (see --help)", file=sys.stderr)
         return 2
     try:
+        from ._io import check_output_path
+
+        for out in (args.output, args.render):
+            if out:
+                check_output_path(out, inputs=[args.params] if args.params else [])
         if args.params:
             from .params import load_params
 
@@ -1218,4 +1223,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from ._cli import run_main
+
+    raise SystemExit(run_main(main))

@@ -1,10 +1,12 @@
 """Parameter files: the arm's geometry, bodies, inertials, joint friction, gravity and limits, in TOML or JSON.
 
 The file is a table with these keys, every one optional (a missing key keeps the default
-of :class:`~dvrk_model.PSM`, SPEC §11); any other key is an error that names it::
+of :class:`~dvrk_model.PSM`); any other key is an error that names it::
 
     description = "free text"
     bodies = "dvrk"                   # "dvrk" (the real mechanism) or "notes" (the notes' 5-link chain)
+    parameter_set = "identified"      # what links and actuation not given default to: "identified"
+                                      # (dvrk only, its default) or "representative" (notes' default)
     g0 = [-9.81, 0.0, 0.0]            # gravity acceleration in frame 0, m/s²
 
     [geometry]                        # SPEC §2 (any subset of the four)
@@ -34,10 +36,11 @@ of :class:`~dvrk_model.PSM`, SPEC §11); any other key is an error that names it
     [provenance]                      # free keys (recording, method, options, …): text, numbers,
     recording = "…"                   # booleans, lists of those, sub-tables; kept and written back
 
-Counts come from the body set: ``links`` may name any of its bodies (the others keep the
-default inertials of :func:`~dvrk_model.links.default_links`, which were computed for the
-*default* geometry: give every body when you change the geometry); ``actuation`` any of
-:data:`~dvrk_model.model.ACTUATED`. A body given by ``parameters`` must be physically
+Counts come from the body set: ``links`` may name any of its bodies and ``actuation`` any
+of :data:`~dvrk_model.model.ACTUATED` (any of their keys); the others keep the values of
+``parameter_set`` (:func:`~dvrk_model.links.identified_defaults`, or
+:func:`~dvrk_model.links.default_links` with zero friction), which are for the *default*
+geometry: give every body when you change the geometry. A body given by ``parameters`` must be physically
 consistent (pseudo-inertia positive definite); it is stored as mass, centre of mass and
 inertia, so its standard parameters come back equal to ~1e-16 relative, not to the bit.
 The format is chosen by the suffix: ``.toml`` (read with the standard library's
@@ -77,14 +80,14 @@ from typing import Any
 import numpy as np
 
 from ._io import atomic_write_text
-from .links import LinkInertial, default_links
+from .links import PARAMETER_SETS, LinkInertial, default_links, identified_defaults
 from .model import ACTUATED, BODY_SETS, EFFORT_UNITS, N_ACTUATED, UNITS, psm_bodies
 from .newton_euler import BODY_PARAMETER_NAMES, N_BODY_PARAMETERS
 from .psm import ACTUATION_TERMS, DEFAULT_G0, DEFAULT_LIMITS, PSM, Actuation, Geometry, JointLimits
 
 __all__ = ["ParamsError", "load_params", "parse_params", "dumps", "save_params", "TOP_KEYS"]
 
-TOP_KEYS = ("description", "bodies", "g0", "geometry", "limits", "links", "actuation", "provenance")
+TOP_KEYS = ("description", "bodies", "parameter_set", "g0", "geometry", "limits", "links", "actuation", "provenance")
 _GEOMETRY_KEYS = ("b", "e", "sigma", "gamma")
 _LIMIT_KEYS = ("lower", "upper", "effort")
 _INERTIAL_KEYS = ("mass", "com", "inertia")
@@ -146,12 +149,13 @@ def parse_params(data: Any, where: str = "params") -> PSM:
     bodies = data.get("bodies", "dvrk")
     if not isinstance(bodies, str) or bodies not in BODY_SETS:
         raise ParamsError(f"{where}: bodies: must be one of {', '.join(map(repr, BODY_SETS))}; got {_kind(bodies)}")
+    base_links, base_actuation = _parameter_set(where, data.get("parameter_set"), bodies)
     g0 = _array(where, "g0", data["g0"], (3,)) if "g0" in data else np.asarray(DEFAULT_G0)
     geometry = _geometry(where, data.get("geometry", {}))
     limits = _limits(where, data["limits"]) if "limits" in data else None
     names = tuple(b.name for b in psm_bodies(geometry, bodies))
-    links = _links(where, data.get("links", {}), names, default_links(bodies))
-    actuation = _actuation(where, data.get("actuation", {}))
+    links = _links(where, data.get("links", {}), names, base_links)
+    actuation = _actuation(where, data.get("actuation", {}), base_actuation)
     provenance = _provenance(where, "provenance", data.get("provenance", {}))
     try:
         arm = PSM(geometry, links, g0, limits, bodies=bodies, actuation=actuation)
@@ -160,6 +164,21 @@ def parse_params(data: Any, where: str = "params") -> PSM:
     arm.description = description
     arm.provenance = provenance
     return arm
+
+
+def _parameter_set(where: str, name: Any, bodies: str) -> tuple[tuple[LinkInertial, ...], Actuation]:
+    """The inertials and actuation that bodies and joints the file does not give keep (PSM's defaults)."""
+    if name is None:
+        name = "identified" if bodies == "dvrk" else "representative"
+    if not isinstance(name, str) or name not in PARAMETER_SETS:
+        raise ParamsError(f"{where}: parameter_set: must be one of {', '.join(map(repr, PARAMETER_SETS))}; "
+                          f"got {_kind(name)}")
+    if name == "representative":
+        return default_links(bodies), Actuation()
+    if bodies != "dvrk":
+        raise ParamsError(f"{where}: parameter_set: 'identified' is for the 'dvrk' bodies; got bodies = {bodies!r}")
+    links, act, _ = identified_defaults()
+    return tuple(links), Actuation(**act)
 
 
 def _kind(x: Any) -> str:
@@ -253,8 +272,8 @@ def _link(where: str, key: str, name: str, d: Any) -> LinkInertial:
         raise ParamsError(f"{where}: {key}.{bad}: {msg}") from None
 
 
-def _actuation(where: str, x: Any) -> Actuation:
-    """Friction and rotor inertia: ``x`` maps actuated joint names to tables of ACTUATION_TERMS (default 0)."""
+def _actuation(where: str, x: Any, base: Actuation) -> Actuation:
+    """Friction and rotor inertia: ``x`` maps actuated joint names to tables of ACTUATION_TERMS (default: ``base``)."""
     if not isinstance(x, dict):
         raise ParamsError(f"{where}: actuation: must be a table of joint tables keyed by joint name "
                           f"({', '.join(ACTUATED)}); got {_kind(x)}")
@@ -262,7 +281,7 @@ def _actuation(where: str, x: Any) -> Actuation:
     if unknown:
         raise ParamsError(f"{where}: actuation.{unknown[0]}: unknown joint; the actuated joints are "
                           f"{', '.join(ACTUATED)}")
-    values = {term: np.zeros(N_ACTUATED) for term in ACTUATION_TERMS}
+    values = {term: np.array(getattr(base, term), dtype=float) for term in ACTUATION_TERMS}
     for j, joint in enumerate(ACTUATED):
         if joint not in x:
             continue
@@ -363,7 +382,8 @@ def dumps(arm: PSM, description: str | None = None, provenance: Mapping[str, Any
     """The TOML parameter file of ``arm`` (every key written, floats round-trip exact).
 
     ``description`` and ``provenance`` default to the arm's own attributes of those names (set by
-    :func:`load_params`), else none. Raises ``ValueError`` for an arm whose bodies are not one of
+    :func:`load_params`), else none (the identified parameter set's provenance for an arm built
+    with them). Every value is written, so ``parameter_set`` is not. Raises ``ValueError`` for an arm whose bodies are not one of
     :data:`~dvrk_model.model.BODY_SETS` (a custom tree has no file form) or a provenance value
     that TOML cannot hold.
     """
@@ -375,7 +395,8 @@ def dumps(arm: PSM, description: str | None = None, provenance: Mapping[str, Any
     if description is None:
         description = getattr(arm, "description", "") or ""
     if provenance is None:
-        provenance = getattr(arm, "provenance", None) or {}
+        provenance = getattr(arm, "provenance", None) or (
+            identified_defaults()[2] if getattr(arm, "parameter_set", None) == "identified" else {})
     if not isinstance(description, str):
         raise ValueError(f"description must be text; got {type(description).__name__}")
     if not isinstance(provenance, Mapping):

@@ -37,7 +37,7 @@ import numpy as np
 from ._validate import SCALE_MAX, as_finite_scalar, as_float_array, as_scale, batch_shape, finite_result
 from .dh import Chain, DHRow, Tree, frame_jacobian
 from .dynamics import TreeModel
-from .links import LinkInertial, default_links, is_physical
+from .links import IDENTIFIED_FILE, PARAMETER_SETS, LinkInertial, default_links, identified_defaults, is_physical
 from .model import (ACTUATED, BODY_SETS, EFFORT_UNITS, N_ACTUATED, N_CHAIN, TOOL_BODY, UNITS, Body, coupling_matrix,
                     offsets, psm_bodies)
 from .newton_euler import BODY_PARAMETER_NAMES, N_BODY_PARAMETERS
@@ -181,7 +181,7 @@ def actuation_regressor(qbar_d: np.ndarray, qbar_dd: np.ndarray) -> np.ndarray:
     out = np.zeros(batch + (N_ACTUATED, N_ACTUATED, len(ACTUATION_TERMS)))
     j = np.arange(N_ACTUATED)
     out[..., j, j, :] = np.broadcast_to(terms, batch + terms.shape[-2:])
-    return out.reshape(batch + (N_ACTUATED, -1))
+    return out.reshape(batch + (N_ACTUATED, N_ACTUATED * len(ACTUATION_TERMS)))
 
 
 from .dvrk import limits as _dvrk_limits  # noqa: E402  (dvrk.py reads JointLimits from this module)
@@ -199,15 +199,18 @@ class PSM:
     Parameters
     ----------
     geometry : :class:`Geometry` (default: SPEC §11, σ = 0).
-    links : one :class:`~dvrk_model.links.LinkInertial` per body, each in its DH frame
-        (default: :func:`~dvrk_model.links.default_links` of the body set, representative
-        cylinders for the default geometry — pass your own with another geometry).
+    links : one :class:`~dvrk_model.links.LinkInertial` per body, each in its DH frame, or the name
+        of a parameter set: ``"identified"`` (the default for the ``"dvrk"`` bodies: identified from a
+        real dVRK Classic PSM, :func:`~dvrk_model.links.identified_defaults`, friction and rotor
+        inertia included) or ``"representative"`` (SPEC §11's cylinders, no friction; the default for
+        ``"notes"``). Both are for the default geometry — pass your own with another geometry.
     g0 : gravity acceleration (3,) in frame 0, m/s² (default ``(−9.81, 0, 0)``).
     limits : :class:`JointLimits` (default: the dVRK Classic PSM with the Large Needle Driver).
     bodies : ``"dvrk"`` (default: the real mechanism's eight bodies), ``"notes"`` (the notes'
         five-link chain alone) or a sequence of :class:`~dvrk_model.model.Body` whose first five
         are the notes' chain for ``geometry`` (:func:`~dvrk_model.model.psm_bodies`).
-    actuation : :class:`Actuation`, friction and rotor inertia per actuated joint (default none).
+    actuation : :class:`Actuation`, friction and rotor inertia per actuated joint (default: the
+        identified ones with ``links="identified"``, else none).
     backend : how the dynamics are evaluated (:mod:`dvrk_model.backends`): ``"newton-euler"``,
         the hand-written recursion (the reference); ``"generated"``, the closed forms generated
         from it (:mod:`dvrk_model.codegen`); ``"auto"`` (default), ``"generated"`` when it
@@ -236,16 +239,19 @@ class PSM:
         self.limits = DEFAULT_LIMITS if limits is None else limits
         if not isinstance(self.limits, JointLimits):
             raise ValueError(f"limits must be a dvrk_model.JointLimits; got {type(limits).__name__}")
-        self.actuation = Actuation() if actuation is None else actuation
-        if not isinstance(self.actuation, Actuation):
-            raise ValueError(f"actuation must be a dvrk_model.Actuation; got {type(actuation).__name__}")
         self.bodies = self._bodies(bodies)
         self.body_set = bodies if isinstance(bodies, str) else "custom"
         n = len(self.bodies)
         if links is None:
             if self.body_set == "custom":
                 raise ValueError("links must be given for a custom body tree (one LinkInertial per body)")
-            links = default_links(self.body_set)
+            links = "identified" if self.body_set == "dvrk" else "representative"
+        self.parameter_set = links if isinstance(links, str) else "custom"
+        if isinstance(links, str):
+            links, actuation = self._named_parameters(links, actuation)
+        self.actuation = Actuation() if actuation is None else actuation
+        if not isinstance(self.actuation, Actuation):
+            raise ValueError(f"actuation must be a dvrk_model.Actuation; got {type(actuation).__name__}")
         links = tuple(links)
         if len(links) != n:
             raise ValueError(f"links must be {n} LinkInertial objects (one per body: "
@@ -262,6 +268,27 @@ class PSM:
         self._chain = Chain(tree.rows[:N_CHAIN])
         from .backends import select     # the evaluators import this module
         self._ev = select(self, backend)
+        #: the compiled single-state functions, when the extension evaluates: each returns None unless
+        #: every argument is one finite state (3,) and the result is finite (then the validated path runs)
+        self._one = getattr(self._ev, "single", None)
+
+    def _named_parameters(self, name: str, actuation: Any) -> tuple[tuple[LinkInertial, ...], Any]:
+        if name not in PARAMETER_SETS:
+            raise ValueError(f"links must be LinkInertial objects or one of {', '.join(map(repr, PARAMETER_SETS))}; "
+                             f"got {name!r}")
+        if self.body_set == "custom":
+            raise ValueError(f"links={name!r} needs a named body set ('dvrk' or 'notes'); give one LinkInertial per body")
+        if name == "representative":
+            return default_links(self.body_set), actuation
+        if self.body_set != "dvrk":
+            raise ValueError("links='identified' is for the 'dvrk' bodies (the parameters were identified on that "
+                             f"tree); got bodies={self.body_set!r}")
+        links, act, _ = identified_defaults()
+        if tuple(link.name for link in links) != tuple(b.name for b in self.bodies):
+            raise ValueError(f"the identified parameters ({IDENTIFIED_FILE}) are for the bodies "
+                             f"{[link.name for link in links]}, not {[b.name for b in self.bodies]}: regenerate them "
+                             "with scripts/identify_dvrk.py --write-defaults")
+        return links, Actuation(**act) if actuation is None else actuation
 
     def _bodies(self, bodies: Any) -> tuple[Body, ...]:
         if isinstance(bodies, str):
@@ -302,7 +329,8 @@ class PSM:
     # ---- parameters -------------------------------------------------------------------------
     @property
     def backend(self) -> str:
-        """``"generated"`` or ``"newton-euler"``: what the dynamics methods evaluate (see the constructor)."""
+        """``"compiled"``, ``"generated"`` or ``"newton-euler"``: what the dynamics methods evaluate
+        (the compiled extension, the generated numpy/math module, the hand-written recursion)."""
         return self._ev.name
 
     @property
@@ -431,22 +459,42 @@ class PSM:
 
         Every body of the tree, no armature, no friction (see :meth:`actuator_forces`).
         """
+        if self._one is not None:                     # one state on the compiled extension: ~0.3 µs
+            out = self._one.rnea(qbar, qbar_d, qbar_dd)
+            if out is not None:
+                return out
         return self._call("rnea", qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
 
     def gravity(self, qbar: Any) -> np.ndarray:
         """Reduced gravity term ``ḡ = Aᵀ g(A q̄ + c)`` (..., 3)."""
+        if self._one is not None:                     # one state on the compiled extension: ~0.3 µs
+            out = self._one.gravity(qbar)
+            if out is not None:
+                return out
         return self._call("gravity", qbar=qbar)
 
     def velocity_term(self, qbar: Any, qbar_d: Any) -> np.ndarray:
         """Reduced velocity term ``C̄ q̄̇ = Aᵀ C(q, A q̄̇) A q̄̇`` (..., 3)."""
+        if self._one is not None:                     # one state on the compiled extension: ~0.3 µs
+            out = self._one.velocity_term(qbar, qbar_d)
+            if out is not None:
+                return out
         return self._call("velocity_term", qbar=qbar, qbar_d=qbar_d)
 
     def mass_matrix(self, qbar: Any) -> np.ndarray:
         """Reduced rigid-body inertia ``B̄ = Aᵀ B(q) A`` (..., 3, 3) (without armature)."""
+        if self._one is not None:                     # one state on the compiled extension: ~0.3 µs
+            out = self._one.mass_matrix(qbar)
+            if out is not None:
+                return out
         return self._call("mass_matrix", qbar=qbar)
 
     def coriolis(self, qbar: Any, qbar_d: Any) -> np.ndarray:
         """Reduced Christoffel matrix ``C̄ = Aᵀ C(q, A q̄̇) A`` (..., 3, 3)."""
+        if self._one is not None:                     # one state on the compiled extension: ~0.3 µs
+            out = self._one.coriolis(qbar, qbar_d)
+            if out is not None:
+                return out
         return self._call("coriolis", qbar=qbar, qbar_d=qbar_d)
 
     def regressor(self, qbar: Any, qbar_d: Any, qbar_dd: Any) -> np.ndarray:
@@ -456,10 +504,18 @@ class PSM:
         :func:`dvrk_model.newton_euler.regressor`), then per actuated joint j
         ``e_j (sign q̄̇_j, q̄̇_j, 1, q̄̈_j)``. Independent of the parameters.
         """
+        if self._one is not None:                     # one state on the compiled extension: ~0.3 µs
+            out = self._one.regressor(qbar, qbar_d, qbar_dd)
+            if out is not None:
+                return out
         return self._call("regressor", qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
 
     def actuator_forces(self, qbar: Any, qbar_d: Any, qbar_dd: Any) -> np.ndarray:
         """What the motors supply (..., 3): ``τ̄ + I_a q̄̈ + f_c sign(q̄̇) + f_v q̄̇ + f_o`` (N·m, N·m, N)."""
+        if self._one is not None:                     # one state on the compiled extension: ~0.3 µs
+            out = self._one.actuator_forces(qbar, qbar_d, qbar_dd)
+            if out is not None:
+                return out
         return self._call("actuator_forces", qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
 
     def forward_dynamics(self, qbar: Any, qbar_d: Any, tau: Any) -> np.ndarray:
@@ -469,6 +525,10 @@ class PSM:
         Friction is evaluated at the given velocity, with ``sign(0) = 0`` (no stiction: at exactly
         zero velocity the Coulomb term is zero).
         """
+        if self._one is not None:                     # one state on the compiled extension: ~0.3 µs
+            out = self._one.forward_dynamics(qbar, qbar_d, tau)
+            if out is not None:
+                return out
         return self._call("forward_dynamics", qbar=qbar, qbar_d=qbar_d, tau=tau)
 
     def potential_energy(self, qbar: Any) -> np.ndarray:

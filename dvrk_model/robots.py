@@ -180,6 +180,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.samples < 1:
         parser.error(f"--samples must be ≥ 1; got {args.samples}")
+    from ._cli import require
+    from ._limits import check_limit
+    try:
+        check_limit("samples", args.samples, "--samples")
+        require("example_robot_data", purpose=parser.prog)
+    except ValueError as exc:
+        parser.error(str(exc))
     unknown = [r for r in args.robots if r not in ROBOTS]
     if unknown:
         parser.error(f"unknown robot {unknown[0]!r}; choose among {', '.join(ROBOTS)}")
@@ -204,4 +211,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from ._cli import run_main
+
+    raise SystemExit(run_main(main))

@@ -704,6 +704,7 @@ class _ClosedLoop:
         self.sticky = tuple(int(j) for j in np.flatnonzero(self.coulomb > 0))
         self.sides: dict[int, float] = {}
         self.evaluations = 0
+        self._cache: dict[tuple, tuple] = {}
 
     def accel(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(q̄̈, τ̄)`` of the unconstrained closed loop (continued past zero for :attr:`sides`)."""
@@ -733,10 +734,25 @@ class _ClosedLoop:
 
     def sliding(self, t: float, q: np.ndarray, qd: np.ndarray,
                 held: Sequence[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray]:
-        """``(q̄̈, τ̄, σ, G_held)`` with the joints ``held`` at zero velocity; σ None if it has no solution."""
+        """``(q̄̈, τ̄, σ, G_held)`` with the joints ``held`` at zero velocity; σ None if it has no solution.
+
+        Results are cached per point: the solver's right-hand side and the breakaway events are
+        evaluated at the same step ends.
+        """
         held = list(held)
         qd = qd.copy()
         qd[held] = 0.0
+        key = (t, q.tobytes(), qd.tobytes(), tuple(held), tuple(sorted(self.sides.items())))
+        if key in self._cache:
+            return self._cache[key]
+        if len(self._cache) > 16:
+            self._cache.clear()
+        out = self._sliding(t, q, qd, held)
+        self._cache[key] = out
+        return out
+
+    def _sliding(self, t: float, q: np.ndarray, qd: np.ndarray,
+                 held: list[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray]:
         f0, tau = self.accel(t, q, qd)
         G = np.zeros((N_ACTUATED, len(held)))
         if not held:
@@ -813,7 +829,7 @@ def _check_positive(name: str, value: Any) -> float:
 
 
 def simulate(psm: PSM, controller: Callable[[float, np.ndarray, np.ndarray], Any], qbar0: Any,
-             qbar_d0: Any = None, duration: float = 1.0, *, backend: str | Dynamics = "newton-euler",
+             qbar_d0: Any = None, duration: float = 1.0, *, backend: str | Dynamics | None = None,
              method: str = "DOP853", rtol: float = 1e-10, atol: float = 1e-12, max_step: float = math.inf,
              sample_rate: float = 200.0, progress: bool | None = None) -> SimulationResult:
     """Integrate ``(B̄ + I_a) q̄̈ = τ̄ − f(q̄̇) − C̄ q̄̇ − ḡ`` (``psm``'s forward dynamics) with ``τ̄ = controller(t, q̄, q̄̇)``.
@@ -825,7 +841,8 @@ def simulate(psm: PSM, controller: Callable[[float, np.ndarray, np.ndarray], Any
         [N·m, N]; a :class:`Controller` also provides the reference for the tracking error.
     qbar0, qbar_d0 : initial state (N_ACTUATED,) [rad, m] and [rad/s, m/s] (default at rest).
     duration : simulated time [s] (> 0).
-    backend : a name in :data:`BACKENDS` or an object with ``forward_dynamics``. ``"mujoco"``
+    backend : None (default: ``psm`` itself, its own evaluator, :attr:`PSM.backend`), a name in
+        :data:`BACKENDS`, or an object with ``forward_dynamics``. ``"mujoco"``
         hands the run to ``dvrk_model.mjcf.simulate_mujoco(psm, controller, qbar0, qbar_d0,
         duration, sample_rate=, progress=)``, which returns a :class:`SimulationResult`
         (``method``, ``rtol``, ``atol``, ``max_step`` do not apply to it).
@@ -859,7 +876,9 @@ def simulate(psm: PSM, controller: Callable[[float, np.ndarray, np.ndarray], Any
         raise ValueError(f"max_step must be > 0 s; got {max_step!r}")
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
-    if isinstance(backend, str):
+    if backend is None:
+        backend_name, dyn = psm.backend, psm
+    elif isinstance(backend, str):
         if backend == "mujoco":
             return _mujoco_simulator()(psm, controller, q0, qd0, duration, sample_rate=sample_rate, progress=progress)
         dyn = dynamics_backend(psm, backend)
@@ -1199,8 +1218,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--move-time", type=positive_float, default=None, help="quintic duration [s] (default duration/2)")
     p.add_argument("--omega", type=positive_float, default=10.0,
                    help="ctc error bandwidth: Kp = ω², Kd = 2ω (default 10 rad/s)")
-    p.add_argument("--backend", choices=BACKENDS, default="newton-euler",
-                   help="dynamics backend (default newton-euler)")
+    p.add_argument("--backend", choices=BACKENDS, default="auto",
+                   help="dynamics backend (default auto: the fastest the installation has, PSM(backend='auto'))")
     p.add_argument("--bodies", choices=BODY_SETS, default=None,
                    help="the arm's bodies: dvrk (the real mechanism, default) or notes (the notes' 5-link chain)")
     p.add_argument("--params", metavar="FILE", default=None,

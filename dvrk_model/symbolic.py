@@ -839,10 +839,11 @@ def main(argv: list[str] | None = None) -> int:
         print("error: --digits must be >= 1 and --budget >= 0", file=sys.stderr)
         return 2
     if args.output:
-        from pathlib import Path
-        folder = Path(args.output).parent
-        if not folder.is_dir() or Path(args.output).is_dir():
-            print(f"error: cannot write {args.output!r}: no such folder, or it is a folder", file=sys.stderr)
+        from ._io import check_output_path
+        try:
+            check_output_path(args.output)
+        except ValueError as exc:
+            print(f"{ap.prog}: error: {exc}", file=sys.stderr)
             return 2
     from .psm import PSM
     t = time.perf_counter()
@@ -873,4 +874,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from ._cli import run_main
+
+    raise SystemExit(run_main(main))

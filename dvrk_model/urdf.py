@@ -573,6 +573,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.params and args.bodies:
             raise ValueError("--bodies cannot be combined with --params (the file describes the arm)")
+        from ._io import check_output_path
+
+        check_output_path(args.output, inputs=[args.params] if args.params else [])
         if args.params:
             from .params import load_params
 
@@ -588,4 +591,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from ._cli import run_main
+
+    raise SystemExit(run_main(main))

@@ -11,52 +11,52 @@
     <body name="base_link">
       <site name="dh_frame_0" pos="0.0 0.0 0.0" quat="0.5 -0.5 -0.5 -0.5" />
       <body name="yaw_link" pos="0.0 -0.516 0.0" quat="0.7071067811865476 0.0 0.7071067811865475 0.0">
-        <joint name="yaw" type="hinge" pos="0.0 0.516 0.0" axis="0.0 -1.0 0.0" range="-1.588 1.588" ref="0.0" armature="0.0" damping="0.0" frictionloss="0.0" solreffriction="0.004 1.0" solimpfriction="0.9999 0.9999 0.001 0.5 2.0" />
+        <joint name="yaw" type="hinge" pos="0.0 0.516 0.0" axis="0.0 -1.0 0.0" range="-1.588 1.588" ref="0.0" armature="1.6136292016892437e-09" damping="0.07605878100079835" frictionloss="0.07076477865957452" solreffriction="0.004 1.0" solimpfriction="0.9999 0.9999 0.001 0.5 2.0" />
         <!-- yaw_link: moves with the yaw carrier -->
-        <inertial pos="0.0 0.258 0.0" mass="1.4705" fullinertia="0.032774503999999996 0.0002941 0.032774503999999996 0.0 0.0 0.0" />
+        <inertial pos="-0.016298355362622127 0.25469175498389535 0.015954483240498623" mass="1.488820387587398" fullinertia="0.0336945632080107 2.0047261626737235e-06 0.03369456282149533 -3.831797079961209e-06 9.814157180074862e-10 4.268342303445118e-06" />
         <geom name="yaw_link_visual" fromto="0.0 0.516 0.0 0.0 0.0 0.0" size="0.02" />
         <body name="pitch_end" pos="-0.14454160260520849 0.516 0.0" quat="0.5 0.5 0.5 0.5">
-          <joint name="pitch" type="hinge" pos="0.0 0.0 0.14454160260520849" axis="0.0 -1.0 0.0" range="-0.925025 0.925025" ref="0.0" armature="0.0" damping="0.0" frictionloss="0.0" solreffriction="0.004 1.0" solimpfriction="0.9999 0.9999 0.001 0.5 2.0" />
+          <joint name="pitch" type="hinge" pos="0.0 0.0 0.14454160260520849" axis="0.0 -1.0 0.0" range="-0.925025 0.925025" ref="0.0" armature="2.948499193409731e-10" damping="0.202701722418974" frictionloss="0.07917802439406972" solreffriction="0.004 1.0" solimpfriction="0.9999 0.9999 0.001 0.5 2.0" />
           <!-- pitch_end: moves with the pitch carrier -->
-          <inertial pos="-0.020048223838522332 0.0 0.0" mass="2.091" fullinertia="0.0004182000000000001 0.0004892461015184082 0.0004892461015184082 0.0 0.0 0.0" />
+          <inertial pos="-0.018151704638565937 0.00787471518749329 0.08669735225528027" mass="2.0728947804059628" fullinertia="0.01699741958806848 0.010895474214438528 0.013109726656967953 0.00549160370120836 -0.004802958879214168 0.006634571938672533" />
           <geom name="pitch_end_visual" fromto="-0.040096447677044664 0.0 0.0 0.0 0.0 0.0" size="0.02" />
           <body name="insertion" pos="0.0 0.0 0.1445416026052085" quat="1.0 0.0 0.0 0.0">
-            <joint name="insertion" type="slide" axis="0.0 0.0 1.0" range="0.0 0.24" ref="0.0156" armature="0.0" damping="0.0" frictionloss="0.0" solreffriction="0.004 1.0" solimpfriction="0.9999 0.9999 0.001 0.5 2.0" />
+            <joint name="insertion" type="slide" axis="0.0 0.0 1.0" range="0.0 0.24" ref="0.0156" armature="0.36065369803730496" damping="0.6382236050193114" frictionloss="0.5490101182145326" solreffriction="0.004 1.0" solimpfriction="0.9999 0.9999 0.001 0.5 2.0" />
             <!-- insertion: moves with the insertion carrier -->
-            <inertial pos="0.0 0.0 -0.2081" mass="0.22491" fullinertia="0.0032691125817 0.0032691125817 4.4982000000000004e-05 0.0 0.0 0.0" />
+            <inertial pos="0.13210651987097183 0.061760763833842276 -0.2653616821252507" mass="0.18014881921950315" fullinertia="0.028939071510324783 0.02491229822194326 0.012294007884508004 0.0035557275942276717 -0.008295447569912316 0.002550406458168173" />
             <geom name="insertion_visual" fromto="0.0 0.0 -0.4162 0.0 0.0 0.0" size="0.004" rgba="0.2 0.2 0.22 1.0" />
             <site name="tool_tip" pos="0.0 0.0 0.0" quat="1.0 0.0 0.0 0.0" />
             <body name="insertion_stage" pos="0.0 0.0 0.0" quat="1.0 0.0 0.0 0.0" gravcomp="2.0">
               <!-- insertion_stage: point reflection of a body of the insertion carrier (mass distribution mirrored, gravcomp 2.0) -->
-              <inertial pos="0.0 0.0 0.05" mass="0.15" fullinertia="0.00014000000000000001 0.00014000000000000001 3e-05 0.0 0.0 0.0" />
+              <inertial pos="-0.030228059522433362 -0.0603937111491591 -0.797908148636605" mass="0.16538612440769698" fullinertia="4.138243672111019e-06 3.2337285631317547e-06 3.244319599387765e-06 3.471146558856313e-07 -1.790295040627124e-07 -4.3799117938406185e-08" />
             </body>
           </body>
           <site name="rcm" pos="0.0 0.0 0.1445416026052085" />
           <body name="pitch_back" pos="-0.04009644767704998 0.0 0.0" quat="0.42798666708780264 -0.42798666708780264 0.5628742424334893 0.5628742424334893">
             <!-- pitch_back: moves like the pitch carrier up to a constant translation (0.0 0.0 -0.516) m in frame 0, drawn 0.0 0.0 0.516 m from where it is -->
-            <inertial pos="-0.075 0.0 0.0" mass="0.98494" fullinertia="0.00019698800000000002 0.0019452565 0.0019452565 0.0 0.0 0.0" />
+            <inertial pos="-0.2338026845814548 -0.0020227698020888352 0.02974008416192992" mass="0.969079656019089" fullinertia="0.00042752125522451366 0.0004017438638880058 5.32159455423134e-05 -1.6863791911616785e-05 -5.214774718092542e-05 -0.00012201181525016048" />
           </body>
-          <body name="pitch_bottom_translation" pos="-0.04009644767703998 0.0 0.0" quat="1.0 0.0 0.0 0.0">
+          <body name="pitch_bottom_translation" pos="-0.04009644767703997 -0.020319121723149976 0.0" quat="1.0 0.0 0.0 0.0">
             <!-- pitch_bottom: its mass as a point following the pitch carrier -->
-            <inertial pos="0.0 0.0 0.0" mass="0.44569" diaginertia="0.0 0.0 0.0" />
+            <inertial pos="0.0 0.0 0.0" mass="0.42697599554101584" diaginertia="0.0 0.0 0.0" />
           </body>
-          <body name="pitch_top_translation" pos="-0.04009644767703998 0.029500000000000023 0.0" quat="1.0 0.0 0.0 0.0">
+          <body name="pitch_top_translation" pos="-0.04009644767703997 -0.020323150855269975 0.0" quat="1.0 0.0 0.0 0.0">
             <!-- pitch_top: its mass as a point following the pitch carrier -->
-            <inertial pos="0.0 0.0 0.0" mass="0.17841" diaginertia="0.0 0.0 0.0" />
+            <inertial pos="0.0 0.0 0.0" mass="0.15950511747070548" diaginertia="0.0 0.0 0.0" />
           </body>
           <body name="pitch_front" pos="0.0 0.02949999999999999 0.1445416026052085" quat="0.5628742424334894 -0.5628742424334893 -0.4279866670878027 -0.4279866670878027">
             <!-- pitch_front: moves with the pitch carrier -->
-            <inertial pos="-0.075 0.0 0.0" mass="0.074425" fullinertia="1.4885000000000002e-05 0.000146989375 0.000146989375 0.0 0.0 0.0" />
+            <inertial pos="0.7112268001800095 0.006601005970595349 0.13885224566841112" mass="0.11955124185007746" fullinertia="6.8472161062560835e-06 7.579709647334565e-06 3.6660079964501158e-06 -4.3457591525418275e-07 1.1366705423513507e-06 1.4224351629314199e-06" />
             <geom name="pitch_front_visual" fromto="-0.15 0.0 0.0 0.0 0.0 0.0" size="0.02" />
           </body>
         </body>
-        <body name="pitch_bottom_rotation" pos="0.0 0.516 0.0" quat="0.7071067811865476 0.0 0.0 0.7071067811865475">
+        <body name="pitch_bottom_rotation" pos="0.0 0.516 0.020319121723150032" quat="0.7071067811865476 0.0 0.0 0.7071067811865475">
           <!-- pitch_bottom: its mass distribution, turning with the yaw carrier (the body translates with the pitch carrier) -->
-          <inertial pos="-0.258 0.0 0.0" mass="0.44569" fullinertia="8.9138e-05 0.009933538719999998 0.009933538719999998 0.0 0.0 0.0" />
+          <inertial pos="-0.26915581462740235 0.0 -0.020319121723151447" mass="0.42697599554101584" fullinertia="2.003514718792803e-06 0.008595916020802293 0.00859591559307386 3.5771795415801384e-19 4.001922564423298e-07 3.758431969305086e-20" />
         </body>
-        <body name="pitch_top_rotation" pos="0.0 0.516 0.0" quat="0.7071067811865476 0.0 0.0 0.7071067811865475">
+        <body name="pitch_top_rotation" pos="0.0 0.516 0.04982315085527003" quat="0.7071067811865476 0.0 0.0 0.7071067811865475">
           <!-- pitch_top: its mass distribution, turning with the yaw carrier (the body translates with the pitch carrier) -->
-          <inertial pos="-0.258 0.0 0.0" mass="0.17841" fullinertia="3.5682e-05 0.00397640208 0.00397640208 0.0 0.0 0.0" />
+          <inertial pos="-0.2864634659860902 0.0 -0.049823150855270795" mass="0.15950511747070548" fullinertia="2.0056355913250327e-06 0.002756572057936984 0.0027565695136388523 4.73790071556242e-19 -2.5761698262041083e-08 9.22007655334024e-20" />
         </body>
       </body>
     </body>
@@ -65,5 +65,8 @@
     <motor name="yaw" joint="yaw" gear="1" ctrllimited="true" ctrlrange="-3.316101 3.316101" forcelimited="true" forcerange="-3.316101 3.316101" />
     <motor name="pitch" joint="pitch" gear="1" ctrllimited="true" ctrlrange="-3.316101 3.316101" forcelimited="true" forcerange="-3.316101 3.316101" />
     <motor name="insertion" joint="insertion" gear="1" ctrllimited="true" ctrlrange="-9.877926 9.877926" forcelimited="true" forcerange="-9.877926 9.877926" />
+    <general name="yaw_friction_offset" joint="yaw" gainprm="0.0" biastype="affine" biasprm="0.9519004083158648 0.0 0.0" />
+    <general name="pitch_friction_offset" joint="pitch" gainprm="0.0" biastype="affine" biasprm="-0.0481410380111498 0.0 0.0" />
+    <general name="insertion_friction_offset" joint="insertion" gainprm="0.0" biastype="affine" biasprm="0.0029954789553990513 0.0 0.0" />
   </actuator>
 </mujoco>

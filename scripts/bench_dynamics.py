@@ -248,7 +248,7 @@ def run(sizes: tuple[int, ...], *, seed: int, urdf: Path | None, loop_cap: int, 
     pin_r = pinocchio_readings(urdf, ref, report.notes)
     kw = {"min_time": min_time, "repeat": repeat}
     numpy_path = ext = None
-    if default.backend == "generated":
+    if default.backend in ("generated", "compiled"):
         from dvrk_model.codegen import GeneratedDynamics, compiled_status
 
         numpy_path = GeneratedDynamics(default, compiled=False) if tag == "compiled" else None

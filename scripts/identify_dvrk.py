@@ -153,6 +153,7 @@ def defaults(rec: idf.Recording, period: int, write: str | None) -> list[str]:
         prov = idf.provenance(rec, fit, opt, ACTUATION_TERMS, source=SOURCE,
                               command="python scripts/identify_dvrk.py --data PATH --write-defaults FILE")
         prov["prior"] = PRIOR
+        prov["symmetric_links"] = "translating links (pitch_bottom, pitch_top): centre of mass on the link line in the parallelogram plane (my = 0)"
         idf.save_identified(write, identified,
                             "dVRK Classic PSM, identified (physically consistent SDP) from the WPI-AIM recording "
                             "one_results.csv by scripts/identify_dvrk.py", prov)

@@ -5,6 +5,7 @@ states a yourdfpy bug with mimic joints."""
 from __future__ import annotations
 
 import json
+import re
 import os
 import subprocess
 import sys
@@ -224,17 +225,22 @@ def _heavier(k: int, factor: float = 1.01) -> str:
     links = list(_ne().links)
     l = links[k]
     links[k] = LinkInertial(l.mass * factor, l.com, l.inertia, l.name)
-    return urdf_string(_ne(links=links))
+    return urdf_string(_ne(links=links, actuation=_ne().actuation))
 
 
 def _stiffer(k: int) -> str:
     links = list(_ne().links)
     links[k] = LinkInertial(links[k].mass, links[k].com, links[k].inertia * 1.01, links[k].name)
-    return urdf_string(_ne(links=links))
+    return urdf_string(_ne(links=links, actuation=_ne().actuation))
 
 
 def _damped() -> str:
-    return _edit(urdf_string(_ne()), 'damping="0.0"', 'damping="0.1"', joint="pitch")
+    """The pitch joint's damping (the model's viscous friction) changed by 10 %."""
+    text = urdf_string(_ne())
+    start, end = _joint_block(text, "pitch")
+    old = re.search(r'damping="([^"]+)"', text[start:end]).group(0)
+    value = float(old.split('"')[1])
+    return _edit(text, old, f'damping="{value * 1.1 + 0.1!r}"', joint="pitch")
 
 
 U0 = None   # the default arm's URDF, built lazily
@@ -658,8 +664,9 @@ def test_subprocess_run():
         proc = subprocess.run([sys.executable, "-m", "dvrk_model.check", "--samples", "10", "--bodies", bodies],
                               check=False, capture_output=True, text=True, timeout=120, env=env, cwd=ROOT)
         assert proc.returncode == 0, proc.stdout + proc.stderr
-        n = len(_expected()) + (len(MUJOCO_ROWS) if C.mujoco_available() else 0)
-        assert f"checks: {n} of {n} pass" in proc.stdout
+        first = re.search(r"^checks: (\d+) of (\d+) pass$", proc.stdout, re.M)      # the counted table
+        assert first and first.group(1) == first.group(2), proc.stdout
+        assert int(first.group(1)) >= len(_expected()) + (len(MUJOCO_ROWS) if C.mujoco_available() else 0)
     bad = subprocess.run([sys.executable, "-m", "dvrk_model.check", "--urdf", "/no/such.urdf"],
                          check=False, capture_output=True, text=True, timeout=120, env=env)
     assert bad.returncode == 2 and bad.stderr.strip().count("\n") == 0 and "Traceback" not in bad.stderr

@@ -196,7 +196,7 @@ def test_a_stale_module_is_refused():
 
 def test_prefix_trees_are_evaluated_and_other_trees_are_not():
     notes = PSM(bodies="notes", backend="newton-euler")
-    assert GeneratedDynamics.unsupported(notes) == "" and PSM(bodies="notes").backend == "generated"
+    assert GeneratedDynamics.unsupported(notes) == "" and PSM(bodies="notes").backend in ("generated", "compiled")
     geometry = notes.geometry
     chain = psm_bodies(geometry, "notes")
     dvrk = psm_bodies(geometry, "dvrk")
@@ -376,9 +376,12 @@ def test_extension_single_state_declines_what_it_cannot_check():
     k = _gen(PSM(backend="newton-euler"), "compiled").single
     z = np.zeros(3)
     assert k.rnea(z, z, z).shape == (3,) and k.rnea([0, 0.5, 0.1], (0, 0, 0), z).shape == (3,)
-    for bad in (np.zeros(4), np.zeros((1, 3)), np.zeros(3, dtype=np.float32), [0, 0], [0, 0, np.nan], "abc",
-                [0, 0, "x"], [0, 0, 10**400]):
+    for bad in (np.zeros(4), np.zeros((1, 3)), np.zeros(3, dtype=np.float32), np.zeros(3, dtype=">f8"), [0, 0],
+                [0, 0, np.nan], "abc", [0, 0, "x"], [0, 0, 10**400], [0, 0, True]):
         assert k.rnea(bad, z, z) is None, bad
+    q = np.array([0.3, -0.2, 0.1])
+    assert np.array_equal(k.rnea(q[::1], z, z), k.rnea([np.float64(0.3), -0.2, 0.1], z, z))   # numpy scalars
+    assert np.array_equal(k.rnea(np.array([[0.3, 9, -0.2, 9, 0.1]])[0, ::2], z, z), k.rnea(q, z, z))   # strided
     assert k.rnea(z, [0, 1e200, 0], z) is None                  # overflows: declined, the validated path raises
     assert k.regressor(z, z, z).shape == (3, psm_dynamics.N_LINEAR)
     with pytest.raises(TypeError, match="takes 3 arguments"):
@@ -422,6 +425,15 @@ from dvrk_model import PSM
 a, b = PSM(), PSM(bodies="notes")
 print(a.backend, a._ev.compiled, b._ev.compiled, float(a.rnea([0.1, 0.2, 0.1], [0, 0, 0], [0, 0, 0])[2]))
 """
+
+
+def test_the_extension_can_be_disabled_at_run_time(monkeypatch):
+    monkeypatch.setenv("DVRK_MODEL_NO_EXTENSION", "1")
+    ext, why = compiled_status()
+    assert ext is None and "DVRK_MODEL_NO_EXTENSION" in why
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert not GeneratedDynamics(PSM(backend="newton-euler")).compiled
 
 
 def test_without_the_extension_the_package_says_so_once_and_runs_on_numpy():

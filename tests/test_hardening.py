@@ -369,8 +369,6 @@ def test_limits_table_lists_every_limit():
         assert f"`{lim.env}`" in table and lim.what in table
 
 
-@pytest.mark.xfail(strict=True, reason="issue 13 call site: paste dvrk_model._limits.limits_table() into README "
-                                       "under '## Input limits', then remove this mark")
 def test_readme_has_the_limits_table():
     assert limits_table() in (ROOT / "README.md").read_text(encoding="utf-8")
 
@@ -1035,7 +1033,6 @@ def test_load_params_refuses_duplicate_json_keys(tmp_path):
         load_params(path)
 
 
-@pytest.mark.xfail(strict=True, reason=_WIRING)
 def test_urdf_refuses_to_overwrite_its_parameter_file(tmp_path, capsys):
     from dvrk_model import urdf
 
@@ -1046,7 +1043,6 @@ def test_urdf_refuses_to_overwrite_its_parameter_file(tmp_path, capsys):
     assert params.read_text() == "[geometry]\nb = 0.2\n"
 
 
-@pytest.mark.xfail(strict=True, reason=_WIRING)
 def test_check_refuses_a_urdf_beyond_the_size_limit(tmp_path, capsys):
     from dvrk_model import check
 
@@ -1056,7 +1052,6 @@ def test_check_refuses_a_urdf_beyond_the_size_limit(tmp_path, capsys):
     assert "larger than the limit of 8 MiB" in _one_line(capsys.readouterr().err)
 
 
-@pytest.mark.xfail(strict=True, reason=_WIRING)
 def test_check_json_into_a_closed_pipe_exits_quietly():
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     env.pop("PYTHONUNBUFFERED", None)

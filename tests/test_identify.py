@@ -508,3 +508,9 @@ def test_identified_defaults_regenerate(tmp_path):
                  what="base parameters of the regenerated defaults")
     assert_close(idf.predict_samples(again, samples), idf.predict_samples(stored, samples), atol=1e-6,
                  what="predictions of the regenerated defaults")
+
+
+def test_sdp_without_cvxpy_says_how_to_install(monkeypatch, fits, arm, base):
+    monkeypatch.setitem(sys.modules, "cvxpy", None)          # import cvxpy → ModuleNotFoundError
+    with pytest.raises(ValueError, match=r"needs the Python package 'cvxpy' \(pip install 'dvrk-model\[identify\]'\)"):
+        idf.identify(arm, fits[1], "sdp", base=base)

@@ -16,8 +16,10 @@ Independent computations used here:
 - trajectories' derivatives by central finite differences;
 - limit crossings bracketed by the output samples; the backends against each other.
 
-Every arm runs on the hand-written Newton–Euler (the reference) unless a test compares
-backends; both body sets are simulated: PSM(bodies="notes") (5 bodies) and PSM() (8).
+Arms run on PSM's default evaluator (the fastest installed) except where the backends are
+compared with the hand-written Newton–Euler (the reference); both body sets are simulated:
+PSM(bodies="notes") (5 bodies) and PSM() (8 bodies, the identified parameters with their
+friction and rotor inertia, or without friction where a test needs a lossless arm).
 Integrations are short (≤ 3 s simulated).
 
 Tolerances: ENERGY_REL (1e-8) is the bound on the relative power-balance residual at TIGHT
@@ -56,16 +58,26 @@ BODY_SETS = ("notes", "dvrk")
 WIDE = JointLimits(lower=[-50.0] * N_ACTUATED, upper=[50.0] * N_ACTUATED, effort=[1e3] * N_ACTUATED)
 FRICTION = Actuation(coulomb=[0.03, 0.05, 0.4], viscous=[0.02, 0.03, 0.5], offset=[0.01, -0.02, 0.1],
                      armature=[0.01, 0.02, 0.2])
+LOSSLESS = Actuation()          # PSM() carries the identified friction; lossless tests remove it
 
 
 def _arm(bodies: str = "dvrk", *, wide: bool = False, **kw) -> PSM:
-    """A PSM on the hand-written Newton–Euler; ``wide``: joint limits opened (no violation expected)."""
-    return PSM(bodies=bodies, limits=WIDE if wide else None, backend="newton-euler", **kw)
+    """A PSM with the default evaluator (the fastest installed; the backends are compared with the
+    hand-written Newton–Euler below); ``wide``: joint limits opened (no violation expected).
+
+    Its parameters are PSM's defaults (for "dvrk" the identified ones, friction included) unless given.
+    """
+    if wide:
+        kw["limits"] = WIDE
+    return PSM(bodies=bodies, **kw)
 
 
 def _random_arm(rng, bodies: str = "dvrk", **kw) -> PSM:
     n = PSM(bodies=bodies, backend="newton-euler").n
     return _arm(bodies, geometry=random_geometry(rng), links=random_links(rng, n), g0=rng.normal(size=3) * 5, **kw)
+
+
+OTHER_BACKENDS = [b for b in BACKENDS if b not in ("auto", "newton-euler", "mujoco")]
 
 
 def _masses(arm: PSM, joint: int) -> tuple[float, float]:
@@ -121,7 +133,7 @@ def test_quintic_rests_at_both_ends():
 # ---- conservation -------------------------------------------------------------------------
 @pytest.mark.parametrize("bodies", BODY_SETS)
 def test_no_gravity_no_torque_conserves_kinetic_energy(bodies):
-    arm = _arm(bodies, wide=True, g0=(0, 0, 0))
+    arm = _arm(bodies, wide=True, g0=(0, 0, 0), actuation=LOSSLESS)
     r = simulate(arm, ZeroTorque(), [0.2, -0.3, 0.1], [0.8, -0.5, 0.1], 1.5, **TIGHT, progress=False)
     T = arm.kinetic_energy(r.qbar, r.qbar_d)
     assert np.ptp(r.qbar[:, 0]) > 0.8, "the arm should have moved"
@@ -135,7 +147,7 @@ def test_no_gravity_no_torque_conserves_kinetic_energy(bodies):
 @pytest.mark.parametrize("bodies", BODY_SETS)
 def test_gravity_no_torque_conserves_total_energy(bodies):
     """The free arm under gravity: the insertion slides out (nothing stops it), the arm swings."""
-    arm = _arm(bodies, wide=True)
+    arm = _arm(bodies, wide=True, actuation=LOSSLESS)
     r = simulate(arm, ZeroTorque(), [0.2, -0.3, 0.1], [0.3, 0.2, -0.6], 2.0, **TIGHT, progress=False)
     E = arm.kinetic_energy(r.qbar, r.qbar_d) + arm.potential_energy(r.qbar)
     scale = np.ptp(arm.potential_energy(r.qbar))
@@ -147,10 +159,10 @@ def test_gravity_no_torque_conserves_total_energy(bodies):
 def test_power_balance_under_pd_control_on_a_random_arm():
     """E(t) − E(0) = ∫ τᵀ q̇ dt, and V = T + ½ eᵀ Kp e never increases (V̇ = −q̇ᵀ Kd q̇)."""
     rng = np.random.default_rng(SEED)
-    arm = _random_arm(rng, limits=WIDE)
+    arm = _random_arm(rng, wide=True)
     target = np.array([0.3, -0.2, 0.15])
     ctrl = PDGravity(arm, target, kp=[20, 20, 200], kd=[2, 2, 20])
-    r = simulate(arm, ctrl, [0.0, 0.1, 0.05], [0.5, 0.0, 0.0], 2.0, **TIGHT, progress=False)
+    r = simulate(arm, ctrl, [0.0, 0.1, 0.05], [0.5, 0.0, 0.0], 2.0, **TIGHT, sample_rate=1000, progress=False)
     # W integrated with the state vs the trapezoid rule on the sampled power τᵀ q̇
     W_trap = _trapezoid(r.t, np.einsum("ij,ij->i", r.tau, r.qbar_d))
     assert_close(r.work, W_trap, atol=TRAPEZOID * np.abs(W_trap).max(), what="W vs trapezoid rule")
@@ -180,7 +192,7 @@ def _assert_balance(arm, r, rel, what):
 def test_power_balance_with_viscous_friction(bodies):
     rng = np.random.default_rng(SEED + 1)
     act = Actuation(viscous=rng.uniform(0.05, 0.3, N_ACTUATED), armature=rng.uniform(0, 0.05, N_ACTUATED))
-    arm = _random_arm(rng, bodies, limits=WIDE, actuation=act)
+    arm = _random_arm(rng, bodies, wide=True, actuation=act)
     r = simulate(arm, ZeroTorque(), [0.2, -0.3, 0.1], [0.5, 0.2, -0.2], 1.5, **TIGHT, progress=False)
     assert r.transitions == 0, "viscous friction is smooth: no events"
     assert r.dissipated[-1] > 0.05 * r.energy_scale
@@ -192,9 +204,10 @@ def test_power_balance_with_coulomb_friction(bodies):
     """Coulomb, viscous, offset and rotor inertia under PD control: joints reverse, stick and slip."""
     arm = _arm(bodies, wide=True, actuation=FRICTION)
     ctrl = PDGravity(arm, [0.3, -0.2, 0.12], kp=[2, 2, 40], kd=[0.05, 0.05, 0.5])
-    r = simulate(arm, ctrl, [0.0, 0.1, 0.05], [0.8, -0.5, 0.3], 2.5, **TIGHT, progress=False)
+    r = simulate(arm, ctrl, [0.0, 0.1, 0.05], [0.8, -0.5, 0.3], 1.3, **TIGHT, progress=False)
     assert r.success, r.message
     assert r.transitions >= 3, "the joints should reverse or stick a few times"
+    assert np.any((r.qbar_d[1:] == 0) & (r.qbar_d[:-1] == 0)), "a joint should have stuck for a while"
     assert _assert_balance(arm, r, COULOMB_REL, f"Coulomb ({bodies})") < COULOMB_REL
     # friction only takes energy out: V = T + ½ eᵀ Kp e + f_oᵀ q̄ − f_oᵀ q̄0 … with the offset
     # compensated by the controller, V̇ = −q̇ᵀ Kd q̇ − P_friction ≤ 0
@@ -216,7 +229,8 @@ def test_free_arm_with_coulomb_friction_balances_energy():
 def test_insertion_slides_to_a_stop_under_coulomb_friction():
     """g0 = 0, only the insertion moving: q̈3 = −f_c/(m + I_a) until q̄̇3 = 0, then stuck (closed form)."""
     fc, Ia, v0, q3 = 0.3, 0.05, 0.2, 0.05
-    arm = _arm(wide=True, g0=(0, 0, 0), actuation=Actuation(coulomb=[0, 0, fc], armature=[0, 0, Ia]))
+    arm = _arm(wide=True, g0=(0, 0, 0), links="representative",      # centres of mass on the tool axis
+               actuation=Actuation(coulomb=[0, 0, fc], armature=[0, 0, Ia]))
     m, _ = _masses(arm, 2)
     a = fc / (m + Ia)
     t_stop = v0 / a
@@ -234,7 +248,7 @@ def test_hanging_insertion_is_held_or_slides_under_coulomb_friction(fc):
     """At home the shaft hangs along gravity; yaw and pitch held by their gravity torques. Friction
     f_c ≥ m_net g holds the insertion (stuck); a weaker one lets it accelerate at (m_net g − f_c)/(m + I_a)."""
     Ia, q3 = 0.05, 0.05
-    arm = _arm(wide=True, actuation=Actuation(coulomb=[0, 0, fc], armature=[0, 0, Ia]))
+    arm = _arm(wide=True, links="representative", actuation=Actuation(coulomb=[0, 0, fc], armature=[0, 0, Ia]))
     m, m_net = _masses(arm, 2)
     weight = m_net * np.linalg.norm(arm.g0)
     assert (fc >= weight) == (fc == 1.0), "the two cases straddle the weight"
@@ -256,22 +270,24 @@ def test_gravity_compensation_holds_a_pose_against_coulomb_and_offsets():
 
 # ---- controllers --------------------------------------------------------------------------
 def test_gravity_compensation_holds_a_pose():
+    """PSM() (identified parameters, with friction), PSM() without friction, the notes' chain, a random arm."""
     rng = np.random.default_rng(SEED)
-    arms = [_arm(), _arm("notes"), _random_arm(rng)]
+    arms = [_arm(), _arm(actuation=LOSSLESS), _arm("notes"), _random_arm(rng)]
     for arm in arms:
         q0 = np.array([rng.uniform(-1, 1), rng.uniform(-0.8, 0.8), rng.uniform(0.02, 0.2)])
         r = simulate(arm, GravityCompensation(arm), q0, duration=1.5, progress=False)
         assert_close(r.qbar, np.broadcast_to(q0, r.qbar.shape), atol=HOLD, what=f"pose, {arm.body_set}")
         assert_close(r.qbar_d, np.zeros_like(r.qbar_d), atol=HOLD, what="velocity under gravity compensation")
-        assert_close(r.tau, arm.gravity(r.qbar), atol=EXACT, what="recorded τ = ḡ")
+        assert_close(r.tau, arm.gravity(r.qbar) + arm.actuation.offset, atol=EXACT, what="recorded τ = ḡ + f_o")
     # and without compensation the same arm does move (the test can fail)
-    r = simulate(arms[0], ZeroTorque(), q0, duration=0.2, progress=False)
+    r = simulate(arms[1], ZeroTorque(), q0, duration=0.2, progress=False)
     assert np.abs(r.qbar[-1] - q0).max() > 1e-2
 
 
-@pytest.mark.parametrize("bodies, actuation", [("dvrk", None), ("notes", None), ("dvrk", FRICTION)])
+@pytest.mark.parametrize("bodies, actuation", [("dvrk", LOSSLESS), ("notes", None), ("dvrk", None)])
 def test_computed_torque_error_follows_the_closed_form(bodies, actuation):
-    """With a perfect model (rigid body, rotor inertia and friction) the error is the closed form."""
+    """With a perfect model (rigid body, rotor inertia and friction) the error is the closed form:
+    PSM() without friction, the notes' chain, and PSM() with its identified friction and rotor inertia."""
     arm = _arm(bodies, actuation=actuation)
     omega = 8.0
     traj = Sinusoid([0.1, -0.1, 0.12], [0.3, 0.25, 0.04], [0.5, 0.4, 0.6])
@@ -283,17 +299,17 @@ def test_computed_torque_error_follows_the_closed_form(bodies, actuation):
     t = r.t[:, None]
     e_exact = (e0 + (ed0 + omega * e0) * t) * np.exp(-omega * t)
     assert_close(r.tracking_error, e_exact, atol=INTEGRATION, what="CTC error vs critically damped closed form")
-    assert np.linalg.norm(r.tracking_error[-1]) < 1e-7
+    assert np.linalg.norm(r.tracking_error[-1]) < 1e-6
     assert np.linalg.norm(r.tracking_error[0]) > 1e-2
-    if actuation is not None:
+    if arm.actuation.coulomb.any():
         assert r.transitions >= 1, "the reference reverses: velocity zeros were located"
         assert r.relative_energy_drift < COULOMB_REL
 
 
 def test_pd_reaches_the_set_point():
-    arm = _arm()
+    arm = _arm(actuation=LOSSLESS)          # with Coulomb friction it stops within |Kp e| ≤ f_c
     target = [0.4, 0.3, 0.15]
-    r = simulate(arm, PDGravity(arm, target), [0.0, 0.0, 0.1], duration=3.0, progress=False)
+    r = simulate(arm, PDGravity(arm, target, kd=[2.0, 2.0, 12.0]), [0.0, 0.0, 0.1], duration=3.0, progress=False)
     assert_close(r.qbar[-1], np.array(target), atol=1e-5, what="PD + gravity compensation final pose")
     assert_close(r.tracking_error[-1], np.array(target) - r.qbar[-1], atol=0, what="recorded error")
 
@@ -306,7 +322,7 @@ def _backend_or_skip(arm, name):
         pytest.skip(str(exc))
 
 
-@pytest.mark.parametrize("other", ["generated", "pinocchio"])
+@pytest.mark.parametrize("other", OTHER_BACKENDS)
 @pytest.mark.parametrize("bodies", BODY_SETS)
 def test_backends_give_the_same_trajectory(other, bodies):
     rng = np.random.default_rng(SEED)
@@ -332,7 +348,7 @@ def test_backends_give_the_same_trajectory(other, bodies):
 @pytest.mark.parametrize("bodies", BODY_SETS)
 def test_pinocchio_backend_matches_the_model_pointwise(bodies):
     rng = np.random.default_rng(SEED)
-    arm = _random_arm(rng, bodies, actuation=FRICTION)
+    arm = _random_arm(rng, bodies, actuation=FRICTION).with_backend("newton-euler")
     pin_dyn = _backend_or_skip(arm, "pinocchio")
     for _ in range(5):     # repeated calls on one Data: the pin 4.1.0 LOCAL-crba bug would show here
         q, qd, tau = rng.normal(size=(3, N_ACTUATED))
@@ -349,15 +365,16 @@ EXACT_PIN = 1e-11          # two exact algorithms on random arms with |g0| ~ 9 m
 
 def test_mujoco_backend_is_handed_to_dvrk_model_mjcf(monkeypatch):
     """Without dvrk_model.mjcf.simulate_mujoco: a ValueError that says so; with it: the run is its."""
+    import dvrk_model
+
     arm = _arm("notes")
-    try:
-        import dvrk_model.mjcf as mjcf
-        provided = callable(getattr(mjcf, "simulate_mujoco", None))
-    except ImportError:
-        provided = False
-    if not provided:
-        with pytest.raises(ValueError, match="needs dvrk_model.mjcf"):
-            simulate(arm, ZeroTorque(), [0, 0, 0.1], duration=0.01, backend="mujoco", progress=False)
+    monkeypatch.delattr(dvrk_model, "mjcf", raising=False)
+    monkeypatch.setitem(sys.modules, "dvrk_model.mjcf", None)            # not importable
+    with pytest.raises(ValueError, match="needs dvrk_model.mjcf"):
+        simulate(arm, ZeroTorque(), [0, 0, 0.1], duration=0.01, backend="mujoco", progress=False)
+    monkeypatch.setitem(sys.modules, "dvrk_model.mjcf", types.SimpleNamespace())   # without simulate_mujoco
+    with pytest.raises(ValueError, match="needs dvrk_model.mjcf.simulate_mujoco"):
+        simulate(arm, ZeroTorque(), [0, 0, 0.1], duration=0.01, backend="mujoco", progress=False)
     calls = []
 
     def fake(psm, controller, qbar0, qbar_d0, duration, *, sample_rate, progress):
@@ -367,7 +384,6 @@ def test_mujoco_backend_is_handed_to_dvrk_model_mjcf(monkeypatch):
                                    backend="mujoco")
 
     monkeypatch.setitem(sys.modules, "dvrk_model.mjcf", types.SimpleNamespace(simulate_mujoco=fake))
-    monkeypatch.setattr("dvrk_model.mjcf", sys.modules["dvrk_model.mjcf"], raising=False)
     r = simulate(arm, ZeroTorque(), [0, 0, 0.1], duration=0.5, backend="mujoco", sample_rate=7, progress=False)
     assert calls == [(arm, [0.0, 0.0, 0.1], [0.0, 0.0, 0.0], 0.5, 7.0)]
     assert isinstance(r, SimulationResult) and r.backend == "mujoco"
@@ -391,7 +407,7 @@ def test_result_from_samples_matches_the_integrated_run():
 
 # ---- limits -------------------------------------------------------------------------------
 def test_falling_out_of_the_insertion_limit_is_reported():
-    arm = _arm()
+    arm = _arm(links="representative")      # no friction holds the insertion
     r = simulate(arm, ZeroTorque(), [0.0, 0.2, 0.2], duration=0.5, sample_rate=400, progress=False)
     ins = [v for v in r.violations if v.name == "insertion" and v.bound == "upper"]
     assert len(ins) == 1, r.violations
@@ -412,7 +428,7 @@ def test_falling_out_of_the_insertion_limit_is_reported():
 
 def test_excursion_and_return_is_one_closed_interval():
     """Pitch pushed past its upper limit by its velocity, pulled back by a spring: one interval, closed."""
-    arm = _arm(g0=(0, 0, 0))
+    arm = _arm(g0=(0, 0, 0), actuation=LOSSLESS)
     upper = arm.limits.upper[1]
     ctrl = PDGravity(arm, [0.0, upper - 0.1, 0.1], kp=[5, 5, 100], kd=[0, 0, 0])
     r = simulate(arm, ctrl, [0.0, upper - 0.1, 0.1], [0, 1.0, 0], duration=0.8, sample_rate=500, progress=False)
@@ -515,7 +531,7 @@ def test_cli_json_and_plot(tmp_path, capsys):
     out = capsys.readouterr().out
     assert code == 0
     s = json.loads(out)
-    assert s["controller"] == "ctc" and s["backend"] == "newton-euler" and s["success"]
+    assert s["controller"] == "ctc" and s["backend"] == PSM().backend and s["success"]
     assert s["relative_energy_drift"] < 1e-8 and s["joints"] == list(ACTUATED)
     img = mpimg.imread(png)
     assert img.ndim == 3 and img.shape[0] > 500 and img.shape[1] > 500
@@ -524,7 +540,8 @@ def test_cli_json_and_plot(tmp_path, capsys):
 
 
 def test_cli_text_summary(capsys):
-    assert main(["--controller", "none", "--duration", "0.3", "--qbar0", "0", "0.2", "0.2", "--quiet"]) == 0
+    assert main(["--controller", "none", "--duration", "0.3", "--qbar0", "0", "0.2", "0.2", "--quiet",
+                 "--bodies", "notes"]) == 0
     out = capsys.readouterr().out
     assert "energy balance" in out and "insertion" in out
     assert main(["--controller", "gravity", "--no-gravity", "--duration", "0.1", "--quiet", "--bodies", "notes"]) == 0

@@ -90,7 +90,10 @@ def test_linearity_sum_of_parameter_vectors():
 
 def test_without_actuation_actuator_forces_equal_rnea():
     rng = np.random.default_rng(SEED + 4)
-    for arm in random_arms(rng, 3):
+    for arm in random_arms(rng, 3) + [PSM(links="representative")]:
+        if arm.parameter_set == "identified":            # the default arm has its identified friction
+            assert not arm.actuation.is_zero
+            continue
         assert arm.actuation.is_zero
         qb, qbd, qbdd = _states(rng)
         assert_close(arm.actuator_forces(qb, qbd, qbdd), arm.rnea(qb, qbd, qbdd), atol=0, what="no actuation")

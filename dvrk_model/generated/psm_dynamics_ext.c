@@ -48,7 +48,8 @@ static int read_state(PyObject *o, double x[PSM_NQ])
         PyArrayObject *a = (PyArrayObject *)o;
         const char *data;
         npy_intp stride;
-        if (PyArray_TYPE(a) != NPY_DOUBLE || PyArray_NDIM(a) != 1 || PyArray_DIM(a, 0) != PSM_NQ)
+        if (PyArray_TYPE(a) != NPY_DOUBLE || !PyArray_ISNOTSWAPPED(a) || PyArray_NDIM(a) != 1
+            || PyArray_DIM(a, 0) != PSM_NQ)
             return 0;
         data = PyArray_BYTES(a);
         stride = PyArray_STRIDE(a, 0);
@@ -60,7 +61,7 @@ static int read_state(PyObject *o, double x[PSM_NQ])
             return 0;
         items = PySequence_Fast_ITEMS(o);
         for (i = 0; i < PSM_NQ; ++i) {
-            if (PyFloat_CheckExact(items[i]))
+            if (PyFloat_Check(items[i]))              /* floats and numpy float64 scalars */
                 x[i] = PyFloat_AS_DOUBLE(items[i]);
             else if (PyLong_CheckExact(items[i])) {
                 x[i] = PyLong_AsDouble(items[i]);
@@ -98,9 +99,10 @@ static double *batch_array(PyObject *o, const char *what, npy_intp n, npy_intp c
         return NULL;
     }
     a = (PyArrayObject *)o;
-    if (PyArray_TYPE(a) != NPY_DOUBLE || PyArray_NDIM(a) != 2 || !PyArray_IS_C_CONTIGUOUS(a)
+    if (PyArray_TYPE(a) != NPY_DOUBLE || !PyArray_ISNOTSWAPPED(a) || !PyArray_ISALIGNED(a)
+        || PyArray_NDIM(a) != 2 || !PyArray_IS_C_CONTIGUOUS(a)
         || PyArray_DIM(a, 1) != cols || !(PyArray_DIM(a, 0) == n || (!exact && PyArray_DIM(a, 0) == 1))) {
-        PyErr_Format(PyExc_ValueError, "%s must be a C-contiguous float64 array of shape (%ld, %ld)%s",
+        PyErr_Format(PyExc_ValueError, "%s must be a C-contiguous, aligned, native float64 array of shape (%ld, %ld)%s",
                      what, (long)n, (long)cols, exact ? "" : " or (1, cols)");
         return NULL;
     }
