@@ -349,6 +349,18 @@ def pinocchio_rows(arm: PSM, urdf_xml: str, states: States, progress: bool = Fal
     im = r.idx_mimic
     lim_err = max(np.abs(m3.lowerPositionLimit[im] - lo_u).max(), np.abs(m3.upperPositionLimit[im] - hi_u).max())
     eff_err = np.abs(m3.effortLimit[im] - arm.limits.effort).max()
+    vel_err = np.abs(m3.velocityLimit[im] - np.asarray(DEFAULT_VELOCITY)).max()
+    # every joint of the tree reading (coupled ones too): multiplier × its driver's range, |multiplier| ×
+    # its velocity and effort limits (URDF mimic offsets are 0)
+    tree_err = 0.0
+    for k, it in zip(r.moving, r.idx_tree):
+        j = int(np.flatnonzero(lay.A_u[k])[0])
+        mult = lay.A_u[k, j]
+        lo, hi = sorted((mult * lo_u[j], mult * hi_u[j]))
+        iv = mt.joints[mt.getJointId(lay.joints[k].name)].idx_v
+        tree_err = max(tree_err, abs(mt.lowerPositionLimit[it] - lo), abs(mt.upperPositionLimit[it] - hi),
+                       abs(mt.velocityLimit[iv] - abs(mult) * DEFAULT_VELOCITY[j]),
+                       abs(mt.effortLimit[iv] - abs(mult) * arm.limits.effort[j]))
     dyn_err = max(np.abs(m3.damping[im] - act.viscous).max(), np.abs(m3.friction[im] - act.coulomb).max())
     par_err = np.abs(pin_par - M_par @ arm.full.parameters.ravel()).max()
     K, D = TOL_KINEMATICS, TOL_DYNAMICS
@@ -364,9 +376,11 @@ def pinocchio_rows(arm: PSM, urdf_xml: str, states: States, progress: bool = Fal
         _row("pin mimic: solve(M + Ia, tau - nle - f) = PSM.forward_dynamics", out["fd"], TOL_FORWARD_DYNAMICS),
         _row("pin mimic: position limits = PSM.limits (dVRK values)", [lim_err], TOL_LIMITS),
         _row("pin mimic: effort limits = PSM.limits", [eff_err], TOL_WRITTEN),
+        _row("pin mimic: velocity limits = urdf.DEFAULT_VELOCITY", [vel_err], TOL_WRITTEN),
         _row("pin mimic: damping, friction = PSM.actuation viscous, coulomb", [dyn_err], TOL_WRITTEN),
         _row("pin mimic: rnea + armature + URDF friction = PSM.actuator_forces - offset", out["act"], D),
         _row("pin tree: tool_tip pose at A_u u = PSM.fk", out["tipt"], K),
+        _row("pin tree: every joint's limits = multiplier x its driver's", [tree_err], TOL_LIMITS),
         _row("pin tree: rnea = tree Newton-Euler", out["rneat"], D),
         _row("pin tree: crba = tree B(q)", out["crbat"], D),
         _row("pin tree: A^T rnea = pin mimic rnea", out["rneatA"], D),
@@ -604,7 +618,10 @@ def main(argv: list[str] | None = None) -> int:
             if not mujoco_available():
                 skipped["MuJoCo"] = "mujoco is not installed: pip install 'dvrk-model[sim]'"
             else:
-                limitations = known_limitation_rows(arm, urdf_xml, args.samples, args.seed)
+                try:
+                    limitations = known_limitation_rows(arm, urdf_xml, args.samples, args.seed)
+                except ValueError as exc:          # MuJoCo refuses this URDF: nothing to report apart
+                    skipped["MuJoCo's reading of the URDF"] = str(exc).splitlines()[0]
             source = args.urdf or "URDF generated from the model"
             title = (f"dvrk_model.check: {source} vs model ({args.params or 'default parameters'}, "
                      f"{arm.body_set} bodies, n = {arm.n}); home + {args.samples} random states, seed {args.seed}")

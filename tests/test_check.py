@@ -38,10 +38,11 @@ PIN_MIMIC_ROWS = {
     "pin mimic: crba (WORLD) = PSM.mass_matrix", "pin mimic: nle - g = PSM.velocity_term",
     "pin mimic: gravity = PSM.gravity", "pin mimic: solve(M + Ia, tau - nle - f) = PSM.forward_dynamics",
     "pin mimic: position limits = PSM.limits (dVRK values)", "pin mimic: effort limits = PSM.limits",
+    "pin mimic: velocity limits = urdf.DEFAULT_VELOCITY",
     "pin mimic: damping, friction = PSM.actuation viscous, coulomb",
     "pin mimic: rnea + armature + URDF friction = PSM.actuator_forces - offset"}
 PIN_TREE_ROWS = {
-    "pin tree: tool_tip pose at A_u u = PSM.fk", "pin tree: rnea = tree Newton-Euler", "pin tree: crba = tree B(q)",
+    "pin tree: tool_tip pose at A_u u = PSM.fk", "pin tree: every joint's limits = multiplier x its driver's", "pin tree: rnea = tree Newton-Euler", "pin tree: crba = tree B(q)",
     "pin tree: A^T rnea = pin mimic rnea", "pin tree: A^T M A = pin mimic crba", "pin tree: A^T C A = PSM.coriolis",
     "pin tree: dynamic parameters = PSM parameters in link frames",
     "pin tree: regressor @ dynamic parameters = pin rnea", "pin tree: A^T Y M = PSM.regressor (bodies)"}
@@ -56,6 +57,7 @@ KINEMATIC_ROWS = SPEC_ROWS | YOURDFPY_ROWS | {
     "pin mimic: tool_tip Jacobian = PSM.jacobian", "pin tree: tool_tip pose at A_u u = PSM.fk"}
 READINGS_AGREE_ROWS = {"pin tree: A^T rnea = pin mimic rnea", "pin tree: A^T M A = pin mimic crba"}
 LIMIT_ROWS = {"pin mimic: position limits = PSM.limits (dVRK values)", "pin mimic: effort limits = PSM.limits",
+              "pin mimic: velocity limits = urdf.DEFAULT_VELOCITY", "pin tree: every joint's limits = multiplier x its driver's",
               "pin mimic: damping, friction = PSM.actuation viscous, coulomb"}
 GENERATED = not C.generated_unavailable(PSM(backend="newton-euler"))
 
@@ -266,7 +268,8 @@ WRONG_URDFS = [
     # every tree row fails but the two that only read Pinocchio's own parameters
     ("tree zero off home", lambda: _zero_off_home(_u()),
      PIN_TREE_ROWS - {"pin tree: dynamic parameters = PSM parameters in link frames",
-                      "pin tree: regressor @ dynamic parameters = pin rnea"}),
+                      "pin tree: regressor @ dynamic parameters = pin rnea",
+                      "pin tree: every joint's limits = multiplier x its driver's"}),
     # every dynamics row against the model fails, the parameters too; the readings still agree with each
     # other, the regressor (which does not depend on the inertials) still matches, nothing kinematic fails
     ("stale mass", lambda: _heavier(3),
@@ -302,9 +305,13 @@ WRONG_URDFS = [
            "pin mimic: tool_tip Jacobian = PSM.jacobian", "pin tree: tool_tip pose at A_u u = PSM.fk",
            "yourdfpy: tool_tip pose = PSM.fk"})),
     ("wrong effort limit", lambda: _edit(_u(), 'effort="9.877926"', 'effort="9.0"', joint="insertion"),
-     {"pin mimic: effort limits = PSM.limits"}),
+     {"pin mimic: effort limits = PSM.limits", "pin tree: every joint's limits = multiplier x its driver's"}),
     ("wrong position limit", lambda: _edit(_u(), 'upper="1.588"', 'upper="1.5"', joint="yaw"),
-     {"pin mimic: position limits = PSM.limits (dVRK values)"}),
+     {"pin mimic: position limits = PSM.limits (dVRK values)", "pin tree: every joint's limits = multiplier x its driver's"}),
+    ("wrong velocity limit", lambda: _edit(_u(), 'velocity="1.0"', 'velocity="2.0"', joint="yaw"),
+     {"pin mimic: velocity limits = urdf.DEFAULT_VELOCITY", "pin tree: every joint's limits = multiplier x its driver's"}),
+    ("wrong limit on a mimic joint", lambda: _edit(_u(), 'upper="0.925025"', 'upper="0.9"', joint="pitch_end_joint"),
+     {"pin tree: every joint's limits = multiplier x its driver's"}),
     ("moved rcm frame", lambda: _replace_origin(_u(), "rcm_joint", '<origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0" />'),
      {"pin mimic: rcm frame at base origin", "yourdfpy: rcm frame at base origin"}),
     ("damping not the model's", _damped, {"pin mimic: damping, friction = PSM.actuation viscous, coulomb",
@@ -691,3 +698,20 @@ def test_subprocess_urdf_pinocchio_rejects_gives_one_line(tmp_path):
 def test_cli_home_only(capsys):
     assert C.main(["--samples", "0"]) == 0
     assert "home + 0 random states" in capsys.readouterr().out
+
+
+@pytest.mark.with_mujoco
+@pytest.mark.parametrize("pattern, replacement", [
+    (r'<mass value="[^"]*"', '<mass value="0.0"'),                          # a massless link
+    (r'<axis xyz="0.0 0.0 -1.0" />', '<axis xyz="0.0 0.0 0.0" />'),        # a zero joint axis
+    (r'ixx="[^"]*"', 'ixx="0.0"'),                                          # a singular inertia
+], ids=["zero mass", "zero axis", "zero inertia"])
+def test_degenerate_urdf_fails_rows_not_the_program(tmp_path, capsys, pattern, replacement):
+    """Issue 13 class 9: a zero mass, inertia or axis in a URDF fails the rows it breaks (exit 1) —
+    never a 'Singular matrix' exit 2 or a traceback (MuJoCo refusing such a URDF only skips its
+    reading, reported apart)."""
+    bad = tmp_path / "bad.urdf"
+    bad.write_text(re.sub(pattern, replacement, (ROOT / "urdf" / "psm.urdf").read_text(), count=1))
+    assert C.main(["--urdf", str(bad), "--samples", "3", "--quiet"]) == 1
+    out, err = capsys.readouterr()
+    assert "FAIL" in out and err == ""
