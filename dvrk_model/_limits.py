@@ -61,6 +61,9 @@ LIMITS: dict[str, Limit] = {
     "output_samples": Limit(1_000_000, "DVRK_MODEL_MAX_OUTPUT_SAMPLES", "samples",
                             "output samples of a simulation (duration × sample rate + 1)",
                             "`simulate --duration/--sample-rate`, `simulate.simulate`"),
+    "integration_steps": Limit(20_000, "DVRK_MODEL_MAX_INTEGRATION_STEPS", "steps",
+                               "steps a simulation needs (duration × fastest closed-loop rate / 4)",
+                               "`simulate`, `simulate.simulate` (stiff gains, e.g. `--kp 1e12`)"),
 }
 
 

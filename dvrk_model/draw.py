@@ -293,6 +293,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--azim", type=finite_float, default=35.0, help="3d camera azimuth [deg] (default 35)")
     args = p.parse_args(argv)
     try:
+        from ._io import check_output_path
+
+        check_output_path(args.output)
         geometry = Geometry(*args.geometry) if args.geometry else Geometry()
         # no dynamics are drawn: the hand-written evaluator needs nothing generated
         psm = PSM(geometry, g0=DEFAULT_G0 if args.g0 is None else args.g0, bodies=args.bodies,
@@ -306,4 +309,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from ._cli import run_main
+
+    raise SystemExit(run_main(main))

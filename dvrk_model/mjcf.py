@@ -24,27 +24,31 @@ enforces softly: the constraint force is regularised by ``R = (1 − d)/d · Ã`
 ``d ≤ 0.9999`` (mjMAXIMP), so every equality yields in proportion to the force it carries.
 In the URDF the heavy tool holder and the insertion hang on mimic joints (pitch_end below
 pitch_bottom below pitch_back), so the equalities carry the tool's inertial forces. Measured
-on 50 random states within the limits (|q̄̇| ≤ 1 rad/s, 0.2 m/s), MuJoCo 4.0.1, default
-arm, relative error ``|Δq̄̈|∞ / max(|q̄̈|∞, 1)`` against :meth:`PSM.forward_dynamics`:
+on 50 random states within the limits (|q̄̇| ≤ 1 rad/s, 0.2 m/s), MuJoCo 4.0.1, relative error
+``|Δq̄̈|∞ / max(|q̄̈|∞, 1)`` against :meth:`PSM.forward_dynamics`, rigid body (no friction), on
+the representative arm (``links="representative"``) and, in brackets where measured, the default
+identified arm:
 
-=========================================================  =============  ===============  ==============
-formulation                                                qacc rel. max  coupled joints'  drift of the
-                                                           (median)       qacc violation   equalities, 2 s
-=========================================================  =============  ===============  ==============
-URDF read by MuJoCo (solref 0.02, solimp 0.9/0.95)          7 (3.5)        390 rad/s²       0.11 rad
-URDF, stiffest (solref 0.004 = 2·timestep, solimp 0.9999)   16 (9.2)       2.4 rad/s²       4e-5 rad
-URDF, stiffest, solver tolerance 1e-12, 1000 iterations     16 (9.2)       2.4 rad/s²       4e-5 rad
-MJCF ``coupled``: polar tree + equalities, MuJoCo defaults  0.11 (0.047)   9.9 rad/s²       3e-5 rad
-MJCF ``coupled``, stiffest (:data:`EQUALITY_SOLREF`/…IMP)   1.2e-4 (5e-5)  0.01 rad/s²      9e-10 rad
-MJCF ``folded`` (default)                                   3e-14 (1e-14)  — (none)         0 (none)
-=========================================================  =============  ===============  ==============
+=========================================================  ====================  ===============  ================
+formulation                                                qacc rel. max         coupled joints'  drift of the
+                                                           (median)              qacc violation   equalities, 2 s
+=========================================================  ====================  ===============  ================
+URDF read by MuJoCo (solref 0.02, solimp 0.9/0.95)          7 (3.5) [33 (14)]     390 [150] rad/s² 0.11 [0.05] rad
+URDF, stiffest (solref 0.004 = 2·timestep, solimp 0.9999)   16 (9.2) [19 (10)]    2.4 [2.1] rad/s² 4e-5 [9e-6] rad
+URDF, stiffest, solver tolerance 1e-12, 1000 iterations     16 (9.2) [19 (10)]    2.4 [2.1] rad/s² 4e-5 [9e-6] rad
+MJCF ``coupled``: polar tree + equalities, MuJoCo defaults  0.11 (0.047) [0.42]   9.9 [11] rad/s²  3e-5 [9e-6] rad
+MJCF ``coupled``, stiffest (:data:`EQUALITY_SOLREF`/…IMP)   1.2e-4 (5e-5) [4e-4]  0.01 rad/s²      9e-10 [3e-10] rad
+MJCF ``folded`` (default)                                   3e-14 (1e-14) [5e-14] — (none)         0 (none)
+=========================================================  ====================  ===============  ================
 
 (Drift: largest ``|y − a1 (x − x0)|`` over a 2 s zero-torque run without gravity at MuJoCo's
-default 2 ms step; mass matrices and bias forces projected on the actuated joints agree to
-1e-15 in every row: the whole difference is the constraints.) Stiffer settings cut the
-violation but not the error: the residual violation sits on joints that carry the tool's
-inertia. Keeping only light leaf bodies on equalities (``coupled``) gains five orders of
-magnitude; no setting reaches 1e-6, because MuJoCo's impedance cannot exceed 0.9999.
+default 2 ms step, from a state that stays within the limits; mass matrices and bias forces
+projected on the actuated joints agree to 1e-15 in every row: the whole difference is the
+constraints. With the identified friction, on the states where MuJoCo's dry friction is
+saturated, ``coupled`` stiffest reaches 1.2e-5.) Stiffer settings cut the violation but not
+the error: the residual violation sits on joints that carry the tool's inertia. Keeping
+only light leaf bodies on equalities (``coupled``) gains five orders of magnitude; no setting
+reaches 1e-6, because MuJoCo's impedance cannot exceed 0.9999.
 
 The formulation: fold the tree onto the polar chain
 ---------------------------------------------------
@@ -70,21 +74,26 @@ motion (its DH frame on 25 poses) with the carriers' and places it as one of:
   T splits so only when the cross term ``a · (ω × h̃)`` vanishes (``a`` the point's
   velocity, ``h̃`` the first moment about it), i.e. the body's CoM lies in the plane through
   its link line and the pitch axis (no offset across the link within the parallelogram's
-  plane) — true of the default cylinders, verified numerically;
+  plane) — true of the representative cylinders and of the identified default parameters
+  (identified with that first moment constrained to zero), verified numerically;
 - ``coupled``: anything else keeps its own joint on a carrier, held by a joint equality
   (``polycoef``, :data:`EQUALITY_SOLREF`, :data:`EQUALITY_SOLIMP`), like the URDF's mimic.
 
 Every MuJoCo body is a real mass distribution (a body moved, mirrored, or a point mass);
 the total mass is larger than the arm's (a translating link counts twice), which changes
-no joint dynamics. Folding is exact for the default arm (the committed ``mjcf/psm.xml``)
-and for any arm with σ = 0 whose translating links have no first moment across their
-link line in the parallelogram's plane. That first moment, ``m c_y`` of pitch_bottom plus
-pitch_top (their frames), is a base parameter of its own (rank +1 in the regressor) that
-gives B̄₁₁ a term in cos q̄₂;
-no body turning about axes through the yaw axis produces it, and with σ ≠ 0 pitch_back
-turns about a point off the yaw axis. Such arms (e.g. identified parameters) fall back to
-``coupled`` for those bodies (stated on stderr; a coupled body that moves with another is
-welded to it): measured 1e-4 relative with σ = 0.0568, 2e-3 with random inertials.
+no joint dynamics. Folding is exact for both parameter sets of the default geometry (the
+committed ``mjcf/psm.xml`` is the identified default) and for any arm with σ = 0 whose
+translating links have no first moment across their link line in the parallelogram's plane.
+That first moment, ``m c_y`` of pitch_bottom plus pitch_top (their frames), is a base
+parameter of its own (rank +1 in the regressor) that gives B̄₁₁ a term in cos q̄₂; no body
+turning about axes through the yaw axis produces it, and with σ ≠ 0 pitch_back turns about
+a point off the yaw axis. The default identified parameters fold because the identification
+constrains it to zero (``symmetric_links`` of :func:`dvrk_model.identify.identify`: ``my = 0``
+for the translating links, within its standard deviation on the recording); other identified
+sets (``symmetric_links=False``, another recording, a parameter file) may not. Such arms fall
+back to ``coupled`` for those bodies (stated on stderr; a coupled body that moves with another
+is welded to it): measured 4e-5 relative with ``my = 1e-3 kg·m`` on pitch_bottom, 2e-5 with
+σ = 0.0568 (identified inertials), 2e-3 with random inertials.
 
 Friction and rotor inertia
 --------------------------
@@ -102,23 +111,42 @@ force up to f_c (leaving a creep of ``1 − d`` of the free acceleration) where 
 only once saturated, i.e. away from zero velocity: below about ``(|a₀| + f_c A)/b`` (a₀ the
 free acceleration) it acts as a stiff damper with a smaller force. This MJCF sets
 ``solreffriction``/``solimpfriction`` to the stiffest values (:data:`FRICTION_SOLREF`,
-d = 0.9999, b = 500 s⁻¹): measured on this arm with f_c = (0.1 N·m, 0.15 N·m, 0.5 N) the band is
-≲ 0.15 rad/s (yaw), 0.06 rad/s (pitch), 0.004 m/s (insertion); MuJoCo's default (0.02 s,
-d = 0.9) gives 0.7 rad/s for yaw. Where saturated the qacc agrees to 2e-14
-(:func:`mujoco_rows`); the URDF route is compared rigid.
+d = 0.9999, b = 500 s⁻¹): measured on the default arm (identified f_c = 0.071 N·m, 0.079 N·m,
+0.55 N) over 40 random poses with random joint forces |τ̄| ≤ 1, the band is ≲ 0.016 rad/s (yaw,
+pitch), 0.007 m/s (insertion); MuJoCo's default (0.02 s, d = 0.9) gives 0.08 rad/s, 0.036 m/s
+(representative arm with f_c = (0.1 N·m, 0.15 N·m, 0.5 N): 0.18 rad/s, 0.08 rad/s, 0.01 m/s).
+Where saturated the qacc agrees to 2e-14 (:func:`mujoco_rows`: all 50 random states of the
+default arm, the slowest at 0.013 rad/s, 0.008 rad/s, 0.009 m/s); the URDF route is compared rigid.
+
+A consequence for controllers: a Coulomb compensation ``f_c sign(q̄̇)`` computed from the
+sampled velocity does not pass a velocity reversal where the joint's inertial force is below
+f_c — MuJoCo holds the joint until the feedback exceeds the dead band. Measured with
+:class:`dvrk_model.simulate.ComputedTorque` (ω = 10 rad/s) on a 0.5 Hz sinusoid, default arm:
+the insertion (0.7 kg · 0.2 m/s² < 0.55 N) is held 0.19 s at the reversal, tracking error
+4e-3 m, where :func:`dvrk_model.simulate.simulate` (Filippov: plant's and controller's sign
+set-valued alike) tracks to 1e-12; yaw and pitch track to 3e-4 rad in both.
 
 Simulation
 ----------
 :func:`simulate_mujoco` (``python -m dvrk_model.simulate --backend mujoco``) steps the MJCF
-at MuJoCo's defaults (semi-implicit Euler, 2 ms). Measured, zero torque, 2 s: without
-gravity (the arm coasting, coupled by Coriolis and centrifugal forces) the joints agree
-with :func:`dvrk_model.simulate.simulate` to 2e-4 rad / 6e-5 m. With gravity the
-zero-torque arm falls out of its range (the shaft above the RCM is an inverted pendulum,
-and the insertion's net 0.075 kg pulls the tool out at ~2 m/s²), and Euler's first-order
-error grows with the fall: 0.08 rad after 0.4 s and 1.9 rad after 2 s at 2 ms (0.09 at
-0.2 ms), while MuJoCo's RK4 at the same 2 ms agrees to 6e-7 over 2 s (3e-9 at 0.5 ms:
-fourth order) — the difference is the integrator, not the model. The folded tree has no
-equality constraints, hence no drift.
+at MuJoCo's defaults (semi-implicit Euler, 2 ms), against :func:`dvrk_model.simulate.simulate`.
+Measured, 2 s:
+
+- the default arm as it is, zero torque, with gravity: it is nearly balanced, its friction
+  holds yaw and insertion (MuJoCo creeps 1e-7 in 2 s) while pitch slides 0.4 rad: agreement
+  4e-8 rad, 1.8e-4 rad, 9e-8 m. Gravity and friction offsets compensated, coasting from
+  (0.5, 0.5, 0.05) until friction stops every joint (by 1.35 s): 4.7e-4 rad, 2.5e-4 rad,
+  5e-5 m, Euler's first-order error (4.7e-5 rad at 0.2 ms).
+- the rigid export (no friction), zero torque without gravity (the arm coasting, coupled by
+  Coriolis and centrifugal forces, within its limits): 2.4e-4 m (identified inertials; without
+  the insertion's rotor inertia its light insertion retracts under rotation, so the run starts
+  deep), 2e-4 rad (representative). With gravity the rigid arm falls and Euler's error grows
+  with the fall: after 0.4 s, 1.8e-3 rad (identified, a slow fall) and 0.08 rad
+  (representative: an inverted pendulum with the insertion pulled out; 2.2 rad after 2 s),
+  ten times less at 0.2 ms, while MuJoCo's RK4 at the same 2 ms agrees to 4e-11 and 2e-7
+  (6e-11 and 6e-7 after 2 s) — the difference is the integrator, not the model.
+
+The folded tree has no equality constraints, hence no drift.
 
 Visuals
 -------

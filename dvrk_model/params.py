@@ -100,36 +100,13 @@ class ParamsError(ValueError):
     """A parameter file that cannot be read or does not describe a valid arm."""
 
 
-def _toml_loads(text: str) -> dict[str, Any]:
-    try:
-        import tomllib
-    except ModuleNotFoundError:  # Python 3.10
-        try:
-            import tomli as tomllib  # type: ignore[no-redef]
-        except ModuleNotFoundError:
-            raise ParamsError("reading TOML needs Python >= 3.11 (tomllib) or the tomli package; "
-                              "use a .json parameter file instead") from None
-    return tomllib.loads(text)
-
-
 def load_params(path: str | os.PathLike[str]) -> PSM:
     """Read a parameter file (``.toml`` or ``.json``) and return the :class:`~dvrk_model.PSM` it describes."""
-    path = Path(path)
-    where = str(path)
-    suffix = path.suffix.lower()
-    if suffix not in (".toml", ".json"):
-        raise ParamsError(f"{where}: parameter file must end in .toml or .json; got {suffix or 'no suffix'!r}")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ParamsError(f"{where}: cannot read parameter file ({exc.__class__.__name__}: "
-                          f"{getattr(exc, 'strerror', None) or exc})") from None
-    try:
-        data = _toml_loads(text) if suffix == ".toml" else json.loads(text)
-    except ParamsError as exc:
-        raise ParamsError(f"{where}: {exc}") from None
-    except ValueError as exc:   # tomllib.TOMLDecodeError and json.JSONDecodeError are ValueErrors
-        raise ParamsError(f"{where}: malformed {suffix[1:].upper()}: {exc}") from None
+    from ._parse import load_document   # size, depth, duplicate keys, numbers beyond float64: named
+    from ._validate import quote
+
+    data = load_document(path, error=ParamsError)
+    where = quote(os.fspath(path))
     return parse_params(data, where)
 
 

@@ -35,21 +35,28 @@ the plant ``psm``, whatever dynamics backend integrated the motion.
 
 Coulomb friction
 ----------------
-``sign(q̄̇_j)`` makes the right-hand side discontinuous on ``q̄̇_j = 0``. The integrator does
-not step across it: for every joint with ``f_c > 0`` a terminal event stops the solver where
-``q̄̇_j`` reaches zero, and the motion restarts there, so each smooth piece is integrated at the
-method's full order and the power balance holds to the solver's tolerance. At such a point the
-two one-sided vector fields ``q̄̈(q̄̇_j → 0±)`` decide (Filippov): if both point towards
-``q̄̇_j = 0`` the joint *sticks* — it is held at ``q̄̇_j = 0`` and its friction force is the
-convex combination ``σ_j f_c,j``, ``|σ_j| ≤ 1``, that keeps ``q̄̈_j = 0`` (computed from the
-closed-loop field itself, so a controller that compensates friction is accounted for) —
-otherwise it passes through zero. A stuck joint breaks away (another terminal event) when
-``|σ_j|`` reaches 1. Each of these is a *transition* (:attr:`SimulationResult.transitions`); a
-run stops unsuccessfully after :data:`MAX_TRANSITIONS`. This is the Filippov solution of the
-model's equations with ``sign(0) = 0`` replaced by the set ``[−1, 1]``; a stuck joint does no
-work, so the balance above still holds. Coulomb terms only in the *controller's* model (not
-in the plant) are not located this way: the adaptive step then shrinks around each
-discontinuity.
+``sign(q̄̇_j)`` makes the right-hand side discontinuous on ``q̄̇_j = 0``; an explicit integrator
+stepping across it loses its order, and where the motion should stick it rejects step after
+step and stalls. So the integrator does not step across it. For every joint with ``f_c > 0``
+a terminal event stops the solver where ``q̄̇_j`` reaches zero and the motion restarts there,
+so each smooth piece is integrated at the method's full order. Inside the step that crosses
+zero (before the event truncates it) the field is continued smoothly: the plant keeps the
+Coulomb force of the side the joint came from (``forward_dynamics`` is affine in the actuator
+forces, so the difference is added to them) and the controller sees the velocity held at
+``0⁺`` or ``0⁻``. At the zero, the two one-sided vector fields ``q̄̈(q̄̇_j → 0±)`` decide
+(Filippov): if both point towards ``q̄̇_j = 0`` the joint *sticks* — it is held at
+``q̄̇_j = 0`` and its friction force is the convex combination ``σ_j f_c,j``, ``|σ_j| ≤ 1``, that
+keeps ``q̄̈_j = 0``, computed from the closed-loop field itself (so a controller that
+compensates friction, e.g. computed torque with the plant's own model, passes through zero
+instead) — otherwise it passes through zero. A stuck joint breaks away (another terminal
+event) when ``|σ_j|`` reaches 1. Each of these is a *transition*
+(:attr:`SimulationResult.transitions`); a run stops unsuccessfully after
+:data:`MAX_TRANSITIONS`. This is the Filippov solution of the model's equations, with
+``sign(0) = 0`` of :meth:`PSM.forward_dynamics` read as the set ``[−1, 1]`` at rest; a stuck
+joint does no work, so the balance above holds (measured: relative residual ~1e-12 at
+``rtol = 1e-12``, with or without Coulomb friction; ``tests/test_simulate.py`` bounds it by
+1e-8). Coulomb terms only in the *controller's* model (not in the plant) are not located
+this way: the adaptive step then shrinks around each discontinuity.
 
 Backends (``backend=``, :data:`BACKENDS`): the names of :data:`dvrk_model.backends.BACKENDS`
 (``"auto"``, ``"generated"``, ``"newton-euler"``: ``PSM(backend=...)`` copies of the plant),
@@ -61,7 +68,9 @@ Joint-limit violations are found with the solver's event location (exact crossin
 and reported with their largest excess; they do not stop or alter the motion. An excursion
 that starts and ends inside a single solver step is caught only if a sample falls in it
 (then it is marked ``located="samples"``); bound the step with ``max_step`` if that matters.
-Effort limits are checked on the samples.
+Effort limits are checked on the samples. The simulated time and the number of output samples
+are bounded (:data:`dvrk_model._limits.LIMITS`, ``DVRK_MODEL_MAX_DURATION``,
+``DVRK_MODEL_MAX_OUTPUT_SAMPLES``): a longer request is refused up front with a ``ValueError``.
 
 Command line::
 
@@ -82,6 +91,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from ._limits import check_limit, limit_value
 from ._validate import as_finite_scalar, as_float_array
 from .backends import BACKENDS as PSM_BACKENDS
 from .model import ACTUATED, BODY_SETS, EFFORT_UNITS, N_ACTUATED, UNITS
@@ -223,7 +233,7 @@ def dynamics_backend(psm: PSM, backend: str = "newton-euler") -> Dynamics:
     >>> dynamics_backend(PSM(), "fortran")
     Traceback (most recent call last):
     ...
-    ValueError: backend must be one of auto, generated, newton-euler, pinocchio, mujoco; got 'fortran'
+    ValueError: backend must be one of auto, ..., pinocchio, mujoco; got 'fortran'
     """
     if not isinstance(psm, PSM):
         raise ValueError(f"psm must be a dvrk_model.PSM; got {type(psm).__name__}")
@@ -828,6 +838,39 @@ def _check_positive(name: str, value: Any) -> float:
     return x
 
 
+STIFFNESS_STEP = 1e-7      # relative step of the finite-difference Jacobian of the closed loop
+STIFFNESS_SPEED = 1e-3     # rad/s, m/s: |q̄̇| below which the Jacobian is taken at this speed (off Coulomb's step)
+
+
+def _check_stiffness(loop: Any, q0: np.ndarray, qd0: np.ndarray, duration: float, method: str) -> None:
+    """Refuse, up front, a run that would not finish: the closed loop's fastest rate
+    λ = max |eig ∂(q̄̇, q̄̈)/∂(q̄, q̄̇)| at the start (central differences, at a velocity off
+    Coulomb friction's step) needs about ``duration · λ / 4`` steps of an explicit Runge–Kutta method
+    (its stability limit; the implicit ones, which scipy drives from Python, are no faster here),
+    e.g. PD gains of 1e12. The limit is ``integration_steps`` (README "Input limits")."""
+    n = len(q0)
+    qd = np.where(np.abs(qd0) < STIFFNESS_SPEED, STIFFNESS_SPEED, qd0)
+    y = np.concatenate([q0, qd])
+
+    def f(v: np.ndarray) -> np.ndarray:
+        return np.concatenate([v[n:], loop.accel(0.0, v[:n], v[n:])[0]])
+
+    J = np.empty((2 * n, 2 * n))
+    for i in range(2 * n):
+        h = STIFFNESS_STEP * max(1.0, abs(y[i]))
+        e = np.zeros(2 * n)
+        e[i] = h
+        J[:, i] = (f(y + e) - f(y - e)) / (2 * h)
+    if not np.all(np.isfinite(J)):
+        return
+    rate = float(np.max(np.abs(np.linalg.eigvals(J))))
+    steps = duration * rate / 4
+    if steps > limit_value("integration_steps"):
+        check_limit("integration_steps", math.ceil(steps),
+                    f"the closed loop is stiff (fastest rate {rate:.3g} 1/s; lower the gains): {method} needs "
+                    "a number of steps")
+
+
 def simulate(psm: PSM, controller: Callable[[float, np.ndarray, np.ndarray], Any], qbar0: Any,
              qbar_d0: Any = None, duration: float = 1.0, *, backend: str | Dynamics | None = None,
              method: str = "DOP853", rtol: float = 1e-10, atol: float = 1e-12, max_step: float = math.inf,
@@ -872,6 +915,8 @@ def simulate(psm: PSM, controller: Callable[[float, np.ndarray, np.ndarray], Any
     duration = _check_positive("duration", duration)
     rtol, atol = _check_positive("rtol", rtol), _check_positive("atol", atol)
     sample_rate = _check_positive("sample_rate", sample_rate)
+    check_limit("duration", duration, "duration")
+    check_limit("output_samples", math.ceil(duration * sample_rate) + 1, "output samples (duration × sample_rate + 1)")
     if not (isinstance(max_step, (int, float)) and max_step > 0):
         raise ValueError(f"max_step must be > 0 s; got {max_step!r}")
     if method not in METHODS:
@@ -945,6 +990,7 @@ def simulate(psm: PSM, controller: Callable[[float, np.ndarray, np.ndarray], Any
         return {j: (float(np.sign(qd[j])) if qd[j] != 0 else loop.direction(t, y[_Q], qd, j, held))
                 for j in loop.sticky if j not in held}
 
+    _check_stiffness(loop, q0, qd0, duration, method)
     start = time.perf_counter()
     y0 = np.concatenate([q0, qd0, [0.0, 0.0]])
     t0, y_first = 0.0, y0.copy()
@@ -1266,6 +1312,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.params is not None and args.bodies is not None:
         parser.error("--params and --bodies exclude each other (the file has a bodies key)")
     try:
+        if args.plot:
+            from ._io import check_output_path
+
+            check_output_path(args.plot, inputs=[args.params] if args.params else [])
         psm = _plant(args)
         # the controllers get a perfect model: the plant in the same backend (MuJoCo: the package's own)
         model = psm if args.backend == "mujoco" else dynamics_backend(psm, args.backend)
@@ -1290,4 +1340,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from ._cli import run_main
+
+    raise SystemExit(run_main(main))

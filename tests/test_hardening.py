@@ -18,6 +18,7 @@ import os
 import re
 import signal
 import stat
+import time
 import subprocess
 import sys
 import tempfile
@@ -1023,7 +1024,6 @@ def test_random_argument_vectors_exit_0_or_2_in_one_line(module, monkeypatch, tm
 _WIRING = "issue 13 call site not yet added in the command (see the report); remove this mark once it passes"
 
 
-@pytest.mark.xfail(strict=True, reason=_WIRING)
 def test_load_params_refuses_duplicate_json_keys(tmp_path):
     from dvrk_model.params import ParamsError, load_params
 
@@ -1064,3 +1064,26 @@ def test_check_json_into_a_closed_pipe_exits_quietly():
     finally:
         proc.kill()
     assert proc.returncode == EXIT_BROKEN_PIPE and err == b"", err
+
+
+# ==== class 8: stiff requests are refused up front, not left to hang ============================
+@pytest.mark.parametrize("argv", [
+    ["--controller", "pd", "--kp", "1e12", "1e12", "1e12", "--duration", "0.1"],
+    ["--controller", "ctc", "--omega", "1e8", "--duration", "0.1"],
+])
+def test_stiff_simulation_is_refused_with_one_line(argv, capsys):
+    from dvrk_model import simulate
+
+    t = time.perf_counter()
+    with pytest.raises(SystemExit) as exc:
+        simulate.main(argv + ["--quiet"])
+    err = capsys.readouterr().err
+    assert exc.value.code == EXIT_BAD_INPUT and time.perf_counter() - t < 30
+    assert "the closed loop is stiff" in _one_line(err) and "DVRK_MODEL_MAX_INTEGRATION_STEPS" in err
+
+
+def test_negative_e_notation_is_a_value_for_simulate(capsys):
+    """Class 10: ``--qbar0 -1e-3 0 0.1`` is three numbers, as ``-0.001`` is."""
+    from dvrk_model import simulate
+
+    assert simulate.main(["--qbar0", "-1e-3", "0", "0.1", "--duration", "0.01", "--quiet"]) == 0

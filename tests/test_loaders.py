@@ -27,6 +27,11 @@ SEED = 20261215
 FRAME_EXACT = 1e-12       # m and rotation entries: float64 loaders
 FRAME_FLOAT32 = 1e-6      # PyBullet returns link poses through single-precision storage (measured 1e-7)
 DYN_EXACT = 1e-12         # kg·m², N·m
+# kg·m²: PyBullet diagonalises each non-diagonal <inertia> (btMatrix3x3::diagonalize, Jacobi rotations
+# stopped once the off-diagonal falls below 1e-6 of the trace, then one more sweep) and keeps the
+# principal moments only, dropping what remains off the diagonal. Measured on the default arm's
+# identified tensors: 6.3e-12 (insertion); the representative cylinders are diagonal: exact.
+BULLET_INERTIA = 1e-10
 SIGNS = np.array([-1.0, -1.0, 1.0])
 SHIFT = np.array([0.0, 0.0, -(0.4318 - 0.4162)])        # q̄ = S u + s (Large Needle Driver)
 X_BASE = np.eye(4)
@@ -228,12 +233,35 @@ def test_pybullet_ignores_mimic_but_its_frames_equal_fk_with_every_joint_driven(
     assert worst <= FRAME_FLOAT32, worst
 
 
+def _bullet_inertia_error(p, client, body, links, urdf_file):
+    """Largest entry of (inertia PyBullet stores − the URDF's ``<inertia>``), kg·m², over the links with
+    an ``<inertial>``, both in the link frame (the URDF's inertial origins have rpy = 0)."""
+    worst = 0.0
+    for link in ET.parse(urdf_file).getroot().findall("link"):
+        inertial = link.find("inertial")
+        if inertial is None or link.get("name") not in links:
+            continue
+        assert [float(x) for x in inertial.find("origin").get("rpy").split()] == [0.0, 0.0, 0.0]
+        e = {k: float(v) for k, v in inertial.find("inertia").attrib.items()}
+        I_file = np.array([[e["ixx"], e["ixy"], e["ixz"]], [e["ixy"], e["iyy"], e["iyz"]],
+                           [e["ixz"], e["iyz"], e["izz"]]])
+        dyn = p.getDynamicsInfo(body, links[link.get("name")], physicsClientId=client)
+        R = np.array(p.getMatrixFromQuaternion(dyn[4])).reshape(3, 3)
+        worst = max(worst, np.abs(R @ np.diag(dyn[2]) @ R.T - I_file).max())
+    return worst
+
+
 def test_pybullet_dynamics_need_the_massless_frames_zeroed(arm, urdf_file, bullet):
     """PyBullet gives a link without ``<inertial>`` 1 kg and unit inertia; with the three frame links
     zeroed (``changeDynamics(mass=0)``, before the first dynamics call: PyBullet builds its dynamics
-    model then and keeps it) its mass matrix and gravity, projected on q̄, equal the model's."""
+    model then and keeps it) its mass matrix and gravity, projected on q̄, equal the model's — the mass
+    matrix to within what PyBullet's diagonalisation of the inertia tensors leaves: each body's
+    tensor enters B̄ᵢⱼ as ``zᵢᵀ δI zⱼ`` (unit axes, coupling coefficients 0 or ±1), so
+    ``|ΔB̄| ≤ 3 · n · max|δI|`` (measured on the default arm: 6.6e-12 kg·m², δI 6.3e-12)."""
     p, client, body, info = bullet
     links = {i[12].decode(): i[0] for i in info}
+    d_inertia = _bullet_inertia_error(p, client, body, links, urdf_file)
+    assert d_inertia <= BULLET_INERTIA, d_inertia
     p.setGravity(*(X_BASE[:3, :3] @ arm.g0), physicsClientId=client)
     S = np.diag(SIGNS)
     mimic, _ = _mimic(urdf_file)
@@ -263,4 +291,4 @@ def test_pybullet_dynamics_need_the_massless_frames_zeroed(arm, urdf_file, bulle
     for f in FRAMES:
         p.changeDynamics(fresh, links[f], mass=0.0, localInertiaDiagonal=[0.0, 0.0, 0.0], physicsClientId=client)
     em, eg = errors(fresh)
-    assert em <= DYN_EXACT and eg <= 10 * DYN_EXACT, (em, eg)
+    assert em <= DYN_EXACT + 3 * arm.n * d_inertia and eg <= 10 * DYN_EXACT, (em, eg, d_inertia)

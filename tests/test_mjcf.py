@@ -21,10 +21,10 @@ import numpy as np
 import pytest
 from _helpers import EXACT, assert_close, random_links, reference_psm
 
-from dvrk_model import Geometry
+from dvrk_model import Geometry, LinkInertial
 from dvrk_model import mjcf as M
 from dvrk_model.psm import Actuation
-from dvrk_model.simulate import ComputedTorque, Sinusoid, ZeroTorque, simulate
+from dvrk_model.simulate import ComputedTorque, GravityCompensation, Sinusoid, ZeroTorque, simulate
 
 mujoco = pytest.importorskip("mujoco", reason="MuJoCo is not installed (pip install mujoco, or dvrk-model[sim]); "
                                               "the MJCF's dynamics cannot be checked without it")
@@ -42,9 +42,10 @@ QACC_RTOL = 1e-9        # relative: two exact float64 computations (measured 3e-
 ACC_FLOOR = 1.0         # rad/s², m/s²: below it the accelerations are compared absolutely
 COUPLED_QACC = 1e-3     # relative: what MuJoCo's stiffest soft equalities reach (measured 1e-4 … 1e-3)
 TRAJ_TOL = 1e-3         # rad, m: the issue's bound for the 2 s zero-torque run at MuJoCo's defaults
-RK4_TRAJ_TOL = 1e-5     # rad, m: MuJoCo's RK4 at its default 2 ms step (measured 6e-7 over 2 s)
-DRIFT_TOL = 1e-8        # rad, m: equality drift of the coupled formulation over 2 s (measured 8e-10)
+RK4_TRAJ_TOL = 1e-5     # rad, m: MuJoCo's RK4 at its default 2 ms step (measured 4e-11, 1.7e-7 over 0.4 s)
+DRIFT_TOL = 1e-8        # rad, m: equality drift of the coupled formulation over 2 s (measured 3.1e-10)
 CREEP = 1e-3            # MuJoCo's dry friction at rest leaves (1 − d) = 1e-4 of the free acceleration
+HELD = 1e-6             # rad, m: how far MuJoCo's dry friction lets a held joint creep in 2 s (measured 9e-8)
 
 
 def _u(qbar):
@@ -122,22 +123,35 @@ def test_writer_is_deterministic_and_inertials_are_full_precision():
     assert checked == arm.n
 
 
-def test_default_arm_folds_without_constraints():
-    fd = M.fold(reference_psm())
+@pytest.mark.parametrize("links", ["identified", "representative"])
+def test_default_arm_folds_without_constraints(links):
+    """Both parameter sets fold exactly: the identified one (the default) has its translating links'
+    in-plane first moment constrained to zero (my = 0), the condition of the translating split.
+    The motors are the three actuators of the rigid export; the full export adds one zero-gain
+    bias actuator per non-zero friction offset (the identified arm has three)."""
+    arm = reference_psm(links=links)
+    fd = M.fold(arm)
     kinds = {p.name: p.kind for p in fd.parts}
     assert kinds == {"yaw_link": "rigid", "pitch_back": "moved", "pitch_bottom_rotation": "rotation",
                      "pitch_bottom_translation": "translation", "pitch_end": "rigid", "insertion": "rigid",
                      "pitch_top_rotation": "rotation", "pitch_top_translation": "translation",
                      "pitch_front": "rigid", "insertion_stage": "reflected"}
-    m, _ = _model(reference_psm())
-    assert (m.nq, m.nv, m.nu, m.neq) == (3, 3, 3, 0)              # no equality: nothing to drift
+    offsets = [j for j, f in zip(("yaw", "pitch", "insertion"), arm.actuation.offset) if f != 0]
+    assert len(offsets) == (3 if links == "identified" else 0)
+    m, _ = _model(arm)
+    assert (m.nq, m.nv, m.nu, m.neq) == (3, 3, 3 + len(offsets), 0)     # no equality: nothing to drift
+    assert [m.actuator(i).name for i in range(m.nu)] == ["yaw", "pitch", "insertion"] + [
+        f"{j}_friction_offset" for j in offsets]
     assert [m.joint(i).name for i in range(m.njnt)] == ["yaw", "pitch", "insertion"]
     assert m.body_gravcomp[m.body("insertion_stage").id] == M.REFLECTED_GRAVCOMP
+    m_rigid, _ = _model(arm, rigid=True)
+    assert (m_rigid.nq, m_rigid.nv, m_rigid.nu, m_rigid.neq) == (3, 3, 3, 0)
 
 
 def test_every_mujoco_body_is_physical():
     """Moved and mirrored bodies and point masses: each a real mass distribution, as MuJoCo stores it."""
-    for arm in (reference_psm(), reference_psm(links=random_links(np.random.default_rng(SEED), 8))):
+    for arm in (reference_psm(), reference_psm(links="representative"),
+                reference_psm(links=random_links(np.random.default_rng(SEED), 8))):
         m, _ = _model(arm)
         for b in range(1, m.nbody):
             mass, I = m.body_mass[b], np.sort(m.body_inertia[b])
@@ -148,11 +162,15 @@ def test_every_mujoco_body_is_physical():
 
 
 # ---- dynamics against the model ----------------------------------------------------------------------
-@pytest.mark.parametrize("bodies", ["dvrk", "notes"])
-def test_qacc_mass_matrix_bias_and_tool_pose_equal_the_model(bodies):
-    """The issue's rows on 30 random states within the limits (--rigid), with qpos set by hand."""
-    arm = reference_psm(bodies=bodies)
-    m, d = _model(arm, rigid=True)
+@pytest.mark.parametrize("bodies, links", [("dvrk", "identified"), ("dvrk", "representative"),
+                                           ("notes", "representative")])
+def test_qacc_mass_matrix_bias_and_tool_pose_equal_the_model(bodies, links):
+    """The issue's rows on 30 random states within the limits, with qpos set by hand: the rigid export
+    (--rigid) of the arm against the same arm without friction and rotor inertia (the default arm
+    is the identified one; its export with friction is compared in the tests below)."""
+    arm = reference_psm(bodies=bodies, links=links, actuation=Actuation())      # the rigid body only
+    m, d = _model(reference_psm(bodies=bodies, links=links), rigid=True)      # --rigid of the arm as given
+    assert not (m.dof_armature.any() or m.dof_damping.any() or m.dof_frictionloss.any()) and m.nu == 3
     rng = np.random.default_rng(SEED)
     q, qd, qdd = _states(arm, 30, rng)
     tau = arm.rnea(q, qd, qdd) + rng.uniform(-1, 1, (30, 3))      # forces the model did not produce
@@ -179,8 +197,9 @@ def test_qacc_mass_matrix_bias_and_tool_pose_equal_the_model(bodies):
 
 def test_check_rows_pass_on_the_default_and_a_random_arm():
     rng = np.random.default_rng(SEED + 1)
-    for arm in (reference_psm(), reference_psm(actuation=Actuation([0.1, 0.15, 0.5], [0.05, 0.04, 1.0],
-                                                                   [0.02, -0.03, 0.1], [0.01, 0.02, 0.3]))):
+    for arm in (reference_psm(), reference_psm(links="representative"),
+                reference_psm(actuation=Actuation([0.1, 0.15, 0.5], [0.05, 0.04, 1.0], [0.02, -0.03, 0.1],
+                                                  [0.01, 0.02, 0.3]))):
         rows = M.mujoco_rows(arm, _States(*_states(arm, 25, rng)))
         assert rows and all(r.passed for r in rows), [(r.name, r.error) for r in rows if not r.passed]
         assert len(rows) == (6 if arm.actuation.is_zero else 12)
@@ -229,87 +248,185 @@ def test_dry_friction_equals_coulomb_only_away_from_zero_velocity():
 
 
 def test_motors_zero_control_is_zero_force_and_ctrl_is_the_effort():
+    """The default arm: zero control is zero motor force; the only actuator force left is the friction
+    offsets' constant bias, −f_o on q̄ (the model's f(q̄̇) contains +f_o, which the motors must supply)."""
     arm = reference_psm()
     m, d = _model(arm)
+    motors = [m.actuator(n).id for n in ("yaw", "pitch", "insertion")]
+    offset = arm.actuation.offset
+    assert np.all(offset != 0)                                          # the identified arm's: all three
     rng = np.random.default_rng(SEED + 4)
     q, qd, _ = _states(arm, 10, rng)
     tau = rng.uniform(-1, 1, (10, 3))                                   # within the effort limits
     for i in range(len(q)):
-        _set(m, d, q[i], qd[i])
-        assert not d.qfrc_actuator.any()
+        jv = _set(m, d, q[i], qd[i])
+        assert not d.actuator_force[motors].any()
+        assert_close(SIGNS * d.qfrc_actuator[jv], -offset, atol=1e-15, what="actuator force at zero control")
         a0 = d.qacc.copy()
         _set(m, d, q[i], qd[i], tau[i])
         a_applied = d.qacc.copy()
         d.qfrc_applied[:] = 0.0
-        d.ctrl[[m.actuator(n).id for n in ("yaw", "pitch", "insertion")]] = SIGNS * tau[i]
+        d.ctrl[motors] = SIGNS * tau[i]
         mujoco.mj_forward(m, d)
         assert_close(d.qacc, a_applied, atol=1e-12, what="ctrl vs qfrc_applied")
         assert not np.allclose(a0, a_applied)
-    assert_close(m.actuator_ctrlrange[:, 1], arm.limits.effort, atol=0.0, what="ctrlrange")
-    assert_close(m.actuator_forcerange[:, 1], arm.limits.effort, atol=0.0, what="forcerange")
+    assert_close(m.actuator_ctrlrange[motors, 1], arm.limits.effort, atol=0.0, what="ctrlrange")
+    assert_close(m.actuator_forcerange[motors, 1], arm.limits.effort, atol=0.0, what="forcerange")
     assert_close(m.jnt_range, [[-1.588, 1.588], [-0.925025, 0.925025], [0.0, 0.24]], atol=1e-12, what="ranges")
     assert_close(m.qpos0, [0.0, 0.0, INSERTION_SHIFT], atol=1e-15, what="qpos0 = home")
 
 
 # ---- simulation ------------------------------------------------------------------------------------------
-def test_two_seconds_zero_torque_at_mujocos_defaults_match_the_package():
-    """No gravity: the arm coasts (Coriolis and centrifugal coupling), within its limits, 2 s at 2 ms Euler."""
-    arm = reference_psm(g0=(0.0, 0.0, 0.0))
-    q0, qd0 = (0.3, -0.4, 0.05), (0.5, 0.5, 0.0)
+# The rigid-body runs: the arm's inertials without friction and rotor inertia, from a state where it
+# coasts within its limits for 2 s (the package's integrator only reports limit crossings, MuJoCo
+# enforces them: a run that reaches a limit is not comparable). The identified inertials without the
+# insertion's rotor inertia (0.36 kg) let the light insertion retract under the rotation, so their
+# state starts deep and turns slowly.
+RIGID_RUNS = {"identified": ((0.3, -0.4, 0.2), (0.5, 0.2, 0.02)),
+              "representative": ((0.3, -0.4, 0.05), (0.5, 0.5, 0.0))}
+
+
+@pytest.mark.parametrize("links", sorted(RIGID_RUNS))
+def test_two_seconds_zero_torque_at_mujocos_defaults_match_the_package(links):
+    """No gravity: the arm coasts (Coriolis and centrifugal coupling), within its limits, 2 s at 2 ms Euler.
+
+    The rigid export (``rigid=True``) against the arm without friction: this compares the rigid-body
+    dynamics through two integrators. With the default arm's friction a zero-torque run is pushed out
+    of its range by the 0.95 N·m yaw offset, and MuJoCo's dry friction is a constraint, not
+    ``f_c sign(q̇)``; the default arm as it is is compared in the two tests below (measured here
+    2.4e-4 m identified, 2.1e-4 rad representative)."""
+    arm = reference_psm(links=links, g0=(0.0, 0.0, 0.0), actuation=Actuation())
+    q0, qd0 = RIGID_RUNS[links]
+    xml = M.mjcf_string(reference_psm(links=links, g0=(0.0, 0.0, 0.0)), rigid=True)
     ref = simulate(arm, ZeroTorque(), q0, qd0, 2.0, progress=False, sample_rate=500)
-    run = M.simulate_mujoco(arm, ZeroTorque(), q0, qd0, 2.0, sample_rate=500)
-    assert not ref.violations and run.success and run.t.shape == ref.t.shape
+    run = M.simulate_mujoco(arm, ZeroTorque(), q0, qd0, 2.0, sample_rate=500, mjcf_xml=xml)
+    assert not ref.violations and not run.violations and run.success and run.t.shape == ref.t.shape
     assert_close(run.t, ref.t, atol=1e-12, what="sample times")
     err = np.abs(run.qbar - ref.qbar).max(axis=0)
     assert np.all(err <= TRAJ_TOL), f"MuJoCo vs dvrk_model.simulate over 2 s: {err} (rad, rad, m)"
     assert err.max() > 1e-6                 # Euler's first-order error is there: the comparison is real
+    assert np.ptp(ref.qbar, axis=0).min() > 0.01                        # every joint moves
     via = simulate(arm, ZeroTorque(), q0, qd0, 2.0, backend="mujoco", sample_rate=500)
     assert via.backend == "mujoco" and np.array_equal(via.qbar, run.qbar)
 
 
-def test_with_gravity_the_difference_is_the_integrator():
-    """The zero-torque arm falls (inverted pendulum, insertion pulled out); Euler at 2 ms is off by ~0.1 rad
-    after 0.4 s, MuJoCo's RK4 at the same step agrees to 1e-5, and Euler's error shrinks with the step."""
+def test_default_arm_zero_torque_with_gravity_two_seconds_match_the_package():
+    """The default arm as it is (identified inertials, friction, offsets, rotor inertia) under gravity,
+    zero torque, 2 s at MuJoCo's defaults. It is nearly balanced: its friction holds yaw and insertion
+    (the package's Filippov sticking: exactly still; MuJoCo's dry-friction constraint: a creep of
+    ~1e-7 in 2 s) while pitch slides 0.4 rad under gravity against Coulomb and viscous friction.
+    Measured: 4e-8 rad, 1.8e-4 rad, 9e-8 m."""
     arm = reference_psm()
     q0 = (0.2, 0.3, 0.05)
+    ref = simulate(arm, ZeroTorque(), q0, None, 2.0, progress=False, sample_rate=500)
+    run = M.simulate_mujoco(arm, ZeroTorque(), q0, None, 2.0, sample_rate=500)
+    assert not ref.violations and run.success and run.t.shape == ref.t.shape
+    assert np.all(ref.qbar[:, [0, 2]] == np.array(q0)[[0, 2]])                # stuck in the package …
+    assert np.abs(run.qbar[:, [0, 2]] - np.array(q0)[[0, 2]]).max() <= HELD    # … and held by MuJoCo
+    assert np.ptp(ref.qbar[:, 1]) > 0.1                                         # pitch slides
+    err = np.abs(run.qbar - ref.qbar).max(axis=0)
+    assert np.all(err <= TRAJ_TOL), f"MuJoCo vs dvrk_model.simulate over 2 s: {err} (rad, rad, m)"
+
+
+def test_default_arm_coasting_to_rest_under_friction_matches_the_package():
+    """The default arm with gravity and friction offsets compensated (GravityCompensation: ḡ + f_o), set
+    coasting: Coulomb and viscous friction stop each joint (insertion at 0.05 s, pitch 0.95 s, yaw
+    1.35 s), and both simulators hold it there — MuJoCo's dry friction as a constraint, the package's
+    by Filippov sticking. 1.5 s at MuJoCo's defaults; measured 4.7e-4 rad, 2.5e-4 rad, 4.9e-5 m, the
+    semi-implicit Euler's error (1.2e-4 rad at 0.5 ms, 4.7e-5 at 0.2 ms: first order)."""
+    arm = reference_psm()
+    q0, qd0 = (0.3, -0.4, 0.05), (0.5, 0.5, 0.05)
+    ref = simulate(arm, GravityCompensation(arm), q0, qd0, 1.5, progress=False, sample_rate=500)
+    run = M.simulate_mujoco(arm, GravityCompensation(arm), q0, qd0, 1.5, sample_rate=500)
+    assert not ref.violations and run.success and run.t.shape == ref.t.shape
+    assert np.all(ref.qbar_d[-1] == 0.0) and np.abs(run.qbar_d[-1]).max() <= 1e-6      # both at rest
+    err = np.abs(run.qbar - ref.qbar).max(axis=0)
+    assert np.all(err <= TRAJ_TOL), f"MuJoCo vs dvrk_model.simulate over 1.5 s: {err} (rad, rad, m)"
+
+
+@pytest.mark.parametrize("links", ["identified", "representative"])
+def test_with_gravity_the_difference_is_the_integrator(links):
+    """The rigid zero-torque arm falls; Euler at 2 ms is off by more than the issue's 1e-3 after 0.4 s
+    (measured 1.8e-3 identified: nearly balanced, a slow fall; 0.083 rad representative: an inverted
+    pendulum with the insertion pulled out), MuJoCo's RK4 at the same step agrees to 1e-5 (measured
+    4e-11, 1.7e-7) and Euler's error shrinks with the step (first order: ~10x for a 10x smaller step).
+    Rigid (``rigid=True``): the integrators compared on the same smooth equations."""
+    arm = reference_psm(links=links, actuation=Actuation())
+    q0 = (0.2, 0.3, 0.05)
     ref = simulate(arm, ZeroTorque(), q0, None, 0.4, progress=False, sample_rate=500)
-    rk4 = M.mjcf_string(arm).replace("<option ", '<option integrator="RK4" ', 1)
+    xml = M.mjcf_string(reference_psm(links=links), rigid=True)
+    rk4 = xml.replace("<option ", '<option integrator="RK4" ', 1)
     err_rk4 = np.abs(M.simulate_mujoco(arm, ZeroTorque(), q0, None, 0.4, mjcf_xml=rk4, joint_limits=False,
                                        sample_rate=500).qbar - ref.qbar).max()
     assert err_rk4 <= RK4_TRAJ_TOL
     err = [np.abs(M.simulate_mujoco(arm, ZeroTorque(), q0, None, 0.4, timestep=dt, joint_limits=False,
-                                    sample_rate=500).qbar - ref.qbar).max()
+                                    mjcf_xml=xml, sample_rate=500).qbar - ref.qbar).max()
            for dt in (0.002, 0.0002)]
     assert err[0] > TRAJ_TOL and err[1] < err[0] / 5, err            # first order: ~10x for a 10x smaller step
 
 
 def test_controllers_drive_the_mjcf_through_the_motors():
-    arm = reference_psm()
+    """Computed torque through the motors at 2 ms (zero-order hold). Without Coulomb friction (the default
+    arm's viscous friction, offsets and rotor inertia, exact in MuJoCo) it tracks as with a perfect
+    model (measured 3.5e-4 rad)."""
+    default = reference_psm()
+    act = default.actuation
+    arm = reference_psm(actuation=Actuation(viscous=act.viscous, offset=act.offset, armature=act.armature))
     traj = Sinusoid([0.1, 0.1, 0.1], [0.2, 0.1, 0.02], frequency=0.5)
-    ctc = ComputedTorque(arm, traj, omega=10.0)
-    run = M.simulate_mujoco(arm, ctc, traj(0.0)[0], traj(0.0)[1], 1.0)
+    run = M.simulate_mujoco(arm, ComputedTorque(arm, traj, omega=10.0), traj(0.0)[0], traj(0.0)[1], 1.0)
     assert run.success and not [v for v in run.violations if v.bound == "effort"]
     assert np.abs(run.tracking_error).max() < 2e-3                       # a perfect model, ZOH at 2 ms
 
 
+def test_computed_torque_sticks_at_velocity_reversal_in_mujoco_with_the_default_friction():
+    """The default arm as it is: the controller compensates ``f_c sign(q̄̇)`` from the sampled velocity,
+    and MuJoCo's dry friction holds a joint at rest against any net force below f_c. Where the
+    trajectory reverses (t = 0.5 s) the insertion's inertial force (~0.7 kg · 0.2 m/s²) is below its
+    f_c = 0.55 N: MuJoCo holds it (measured: stuck 0.50 … 0.69 s) until the feedback error exceeds
+    the dead band, 4.1e-3 m; yaw and pitch, whose inertial forces exceed their f_c, keep tracking
+    (3.3e-4, 2.7e-4 rad). The package's own integration (Filippov, friction of the plant and the
+    controller set-valued alike at q̄̇ = 0) passes through and tracks to 1e-12: a known difference
+    of a sampled Coulomb compensation, not of the model (see dvrk_model.mjcf)."""
+    arm = reference_psm()
+    traj = Sinusoid([0.1, 0.1, 0.1], [0.2, 0.1, 0.02], frequency=0.5)
+    run = M.simulate_mujoco(arm, ComputedTorque(arm, traj, omega=10.0), traj(0.0)[0], traj(0.0)[1], 1.0)
+    assert run.success and not [v for v in run.violations if v.bound == "effort"]
+    e = np.abs(run.tracking_error)
+    before = run.t < 0.5
+    assert e[before].max() < 2e-3 and e[:, :2].max() < 2e-3                # tracks until the reversal
+    held = (run.t > 0.5) & (np.abs(run.qbar_d[:, 2]) < 1e-6)
+    assert 0.1 < run.t[held].max() - run.t[held].min() < 0.3, run.t[held]   # insertion held ~0.19 s
+    assert 2e-3 < e[:, 2].max() < 1e-2, e[:, 2].max()                       # the dead band's error
+
+
 def test_coupled_formulation_drift_and_accuracy_are_as_stated():
-    arm = reference_psm(g0=(0.0, 0.0, 0.0))
-    xml = M.mjcf_string(arm, formulation="coupled")
+    """Drift of the coupled formulation's joint equalities over a 2 s zero-torque run without gravity
+    (the folded default has none: ``neq == 0`` above), on the rigid export of the default inertials
+    from a state that stays within the limits (a joint limit's impact adds its own violation: measured
+    6e-7 when the default arm's yaw offset drives yaw into its limit). Measured drift 3.1e-10; qacc
+    9e-5 relative (rigid) and 1.2e-5 (the full export with friction, on the states where MuJoCo's dry
+    friction is saturated)."""
+    default = reference_psm(g0=(0.0, 0.0, 0.0))
+    arm = reference_psm(g0=(0.0, 0.0, 0.0), actuation=Actuation())
+    xml = M.mjcf_string(default, formulation="coupled", rigid=True)
     ma = M.load_mjcf(xml, arm)
     assert ma.model.neq == 3 and ma.model.nv == 6             # pitch_back, pitch_bottom (+ pitch_top), stage
-    ma.set_state((0.3, -0.4, 0.05), (0.5, 0.5, 0.0))
-    drift = 0.0
+    ma.set_state(*RIGID_RUNS["identified"])
+    drift, limits = 0.0, 0
     for _ in range(1000):                                      # 2 s at 2 ms
         mujoco.mj_step(ma.model, ma.data)
+        limits += int(np.sum(ma.data.efc_type[:ma.data.nefc] == mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT))
         for qa, _, j, c in ma.coupled:
             x = ma.data.qpos[ma.qadr[j]] - ma.model.qpos0[ma.qadr[j]]
             drift = max(drift, abs(ma.data.qpos[qa] - ma.model.qpos0[qa] - c[1] * x))
-    assert drift <= DRIFT_TOL
-    rows = M.mujoco_rows(arm, _States(*_states(arm, 20, np.random.default_rng(SEED + 5))), mjcf_xml=xml)
-    by = {r.name.split(": ", 1)[1]: r for r in rows}
-    assert not by["qacc (mj_forward) = PSM.forward_dynamics, relative"].passed      # soft: not exact …
-    assert by["qacc (mj_forward) = PSM.forward_dynamics, relative"].error <= COUPLED_QACC   # … but close
-    assert all(r.passed for k, r in by.items() if not k.startswith(("qacc", "coupled")))
+    assert limits == 0 and 0 < drift <= DRIFT_TOL, (limits, drift)
+    states = _States(*_states(arm, 20, np.random.default_rng(SEED + 5)))
+    for model, text in ((arm, xml), (default, M.mjcf_string(default, formulation="coupled"))):
+        rows = M.mujoco_rows(model, states, mjcf_xml=text)
+        by = {r.name.split(": ", 1)[1]: r for r in rows}
+        qacc = by["qacc (mj_forward) = PSM.forward_dynamics, relative"]
+        assert not qacc.passed and qacc.error <= COUPLED_QACC, qacc          # soft: not exact, but close
+        assert all(r.passed for k, r in by.items() if not k.startswith(("qacc", "coupled"))), rows
 
 
 def test_unfoldable_arm_falls_back_to_equalities():
@@ -318,8 +435,29 @@ def test_unfoldable_arm_falls_back_to_equalities():
     kinds = {p.source: p.kind for p in M.fold(arm).parts}
     assert kinds["pitch_back"] == "coupled" and kinds["pitch_end"] == "rigid"
     rows = M.mujoco_rows(arm, _States(*_states(arm, 15, np.random.default_rng(SEED + 6))))
+    qacc = [r for r in rows if r.name.endswith("relative")]
+    assert len(qacc) == 2 and all(0 < r.error <= COUPLED_QACC for r in qacc), qacc      # --rigid and full
+    assert all(r.passed for r in rows if "qacc" not in r.name)
+
+
+def test_an_in_plane_first_moment_of_a_translating_link_falls_back_to_equalities():
+    """The identified default folds because its translating links were identified with my = 0; another
+    identified set need not be: 1e-3 kg·m across pitch_bottom's link line (a base parameter of its
+    own, B̄₁₁ ∝ cos q̄₂) has no 3-joint tree, so pitch_bottom keeps its own joint (measured 4e-5)."""
+    base = reference_psm()
+    names = [b.name for b in base.bodies]
+    assert all(base.links[names.index(n)].com[1] == 0.0 for n in ("pitch_bottom", "pitch_top"))
+    k = names.index("pitch_bottom")
+    links = list(base.links)
+    com = links[k].com.copy()
+    com[1] = 1e-3 / links[k].mass
+    links[k] = LinkInertial(links[k].mass, com, links[k].inertia, links[k].name)
+    arm = reference_psm(links=links)
+    kinds = {p.source: p.kind for p in M.fold(arm).parts}
+    assert kinds["pitch_bottom"] == "coupled" and kinds["pitch_top"] == "translation"
+    rows = M.mujoco_rows(arm, _States(*_states(arm, 15, np.random.default_rng(SEED + 9))))
     qacc = next(r for r in rows if r.name.endswith("relative"))
-    assert 0 < qacc.error <= COUPLED_QACC
+    assert 0 < qacc.error <= COUPLED_QACC, qacc
     assert all(r.passed for r in rows if "qacc" not in r.name)
 
 
@@ -357,9 +495,28 @@ def _tamper(xml: str, body: str, attr: str, value: str, tag: str = "body") -> st
     ("coupled", "joint", "pitch_bottom_joint_coupling", "polycoef", "0.0 1.1 0.0 0.0 0.0", {"mj_fullM"}),
 ])
 def test_tampered_mjcf_fails_the_named_row(formulation, tag, name, attr, value, failing):
-    arm = reference_psm()
+    """The rigid export of the default arm against the arm without friction: the inertial rows."""
+    arm = reference_psm(actuation=Actuation())
     states = _States(*_states(arm, 12, np.random.default_rng(SEED + 8)))
-    xml = M.mjcf_string(arm, rigid=True, formulation=formulation)
+    xml = M.mjcf_string(reference_psm(), rigid=True, formulation=formulation)
+    before = {r.name.split(": ", 1)[1].split(" ")[0]: r.passed for r in M.mujoco_rows(arm, states, mjcf_xml=xml)}
+    after = {r.name.split(": ", 1)[1].split(" ")[0]: r.passed
+             for r in M.mujoco_rows(arm, states, mjcf_xml=_tamper(xml, name, attr, value, tag))}
+    for row in failing:
+        assert before[row] and not after[row], (row, before[row], after[row])
+
+
+@pytest.mark.parametrize("tag, name, attr, value, failing", [
+    ("joint", "insertion", "armature", "0.5", {"qacc", "mj_fullM"}),
+    ("joint", "pitch", "damping", "0.3", {"qacc"}),
+    ("joint", "yaw", "frictionloss", "0.1", {"qacc"}),
+    ("general", "yaw_friction_offset", "biasprm", "-0.9 0.0 0.0", {"qacc"}),
+])
+def test_tampered_friction_fails_the_named_row(tag, name, attr, value, failing):
+    """The full export of the default arm (identified friction, offsets, rotor inertia) against it."""
+    arm = reference_psm()
+    states = _States(*_states(arm, 12, np.random.default_rng(SEED + 10)))
+    xml = M.mjcf_string(arm)
     before = {r.name.split(": ", 1)[1].split(" ")[0]: r.passed for r in M.mujoco_rows(arm, states, mjcf_xml=xml)}
     after = {r.name.split(": ", 1)[1].split(" ")[0]: r.passed
              for r in M.mujoco_rows(arm, states, mjcf_xml=_tamper(xml, name, attr, value, tag))}

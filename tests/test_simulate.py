@@ -488,6 +488,8 @@ def test_no_violation_reported_when_within_limits():
     ({"method": "Euler"}, "method must be one of"),
     ({"backend": "fortran"}, "backend must be one of"),
     ({"sample_rate": 0}, "sample_rate must be > 0"),
+    ({"duration": 1e5}, "duration = 100000 exceeds the limit of 3600"),
+    ({"duration": 3000, "sample_rate": 1e4}, "output samples .* exceeds the limit"),
 ])
 def test_simulate_rejects_bad_input(kwargs, match):
     args = {"qbar0": [0, 0, 0.1], "duration": 0.01} | kwargs
@@ -583,6 +585,7 @@ def test_cli_bad_arguments_exit_2_with_one_line(argv, match, capsys):
 # ---- the committed picture ----------------------------------------------------------------
 DOCS = __import__("pathlib").Path(__file__).resolve().parents[1] / "docs"
 SIMULATION_PICTURE_ARGS = ["--controller", "ctc", "--duration", "4"]     # README: docs/simulation.png
+TITLE_ROWS = 44                                                            # pixel rows of the two-line title
 
 
 def test_committed_simulation_plot_is_what_the_documented_command_draws(tmp_path, capsys):
@@ -596,6 +599,9 @@ def test_committed_simulation_plot_is_what_the_documented_command_draws(tmp_path
     assert main(SIMULATION_PICTURE_ARGS + ["--plot", str(fresh), "--quiet"]) == 0
     a, b = mpimg.imread(committed), mpimg.imread(fresh)
     assert a.shape == b.shape, f"plot size changed: {a.shape} -> {b.shape}"
-    changed = np.mean(np.any(np.abs(a - b) > 0.02, axis=-1))      # fraction of pixels that differ
+    # the title names the evaluator that ran ("compiled", or "generated" without the C extension):
+    # compare the panels, below it
+    top = TITLE_ROWS
+    changed = np.mean(np.any(np.abs(a[top:] - b[top:]) > 0.02, axis=-1))      # fraction of pixels that differ
     assert changed < 1e-4, (f"{changed:.2%} of the pixels differ: docs/simulation.png is stale; "
                             "regenerate it with the README command")
