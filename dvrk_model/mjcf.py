@@ -182,6 +182,7 @@ from .dh import frame_jacobian
 from .dvrk import SIGNS, X, affine_map, tool_length_of
 from .model import ACTUATED, N_ACTUATED, STAGE_RANGE, TOOL_BODY
 from .psm import POLAR_CHAIN, PSM
+from .se3 import inverse, trans
 
 __all__ = [
     "Part", "CoupledJoint", "Folding", "fold", "FORMULATIONS", "mjcf_string", "write_mjcf", "main",
@@ -259,19 +260,6 @@ def _quat(R: np.ndarray) -> np.ndarray:
         q[1 + c] = (R[c, a] + R[a, c]) / s
     q = q / np.linalg.norm(q)
     return -q if q[0] < 0 else q
-
-
-def _inv(T: np.ndarray) -> np.ndarray:
-    out = np.eye(4)
-    out[:3, :3] = T[:3, :3].T
-    out[:3, 3] = -T[:3, :3].T @ T[:3, 3]
-    return out
-
-
-def _trans(p: Any) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, 3] = p
-    return T
 
 
 def _clean(x: np.ndarray) -> np.ndarray:
@@ -429,7 +417,7 @@ def _translating(arm: PSM, k: int, F: np.ndarray, P: np.ndarray, qd: np.ndarray)
             TR, TP = P[0, jR + 1], P[0, jP + 1]                # carrier frames at home
             f_rot = np.eye(4)
             f_rot[:3, :3], f_rot[:3, 3] = Rk[0], TR[:3, 3] + TR[:3, :3] @ c
-            f_pm = TP @ _trans(u)                               # a point: its frame's orientation is irrelevant
+            f_pm = TP @ trans(*u)                               # a point: its frame's orientation is irrelevant
             rot = Part(f"{name}_rotation", name, "rotation", jR, f_rot, m, link.com, link.inertia,
                        note=f"{name}: its mass distribution, turning with the {ACTUATED[jR]} carrier "
                             f"(the body translates with the {ACTUATED[jP]} carrier)")
@@ -506,7 +494,7 @@ def _coupled(arm: PSM, k: int, F: np.ndarray, P: np.ndarray, Q: np.ndarray, plac
                          + (" driven by a single actuated joint (a joint equality couples one)" if several else ""))
     j, kind, n, pos, w, jd, attach = best
     wj = float(np.round(w[jd], 12))
-    z_dh = (_inv(F[0, k + 1]) @ np.append(F[0, body.parent + 1, :3, 2], 0.0))[:3]
+    z_dh = (inverse(F[0, k + 1]) @ np.append(F[0, body.parent + 1, :3, 2], 0.0))[:3]
     if n @ z_dh < 0:                            # the DH joint axis z_p(k), so value = A_k q̄ as in the URDF
         n, wj = -n, -wj
     joint = CoupledJoint(f"{body.name}_joint", kind, _clean(n), _clean(pos), jd, float(wj * S_dvrk[jd]))
@@ -523,7 +511,7 @@ def _segment(arm: PSM, k: int, F0: np.ndarray) -> tuple[np.ndarray, np.ndarray] 
     if body.joint == "P":
         length = tool_length_of() if k == TOOL_BODY else STAGE_RANGE
         return np.array([0.0, 0.0, -length]), np.zeros(3)
-    start = (_inv(Tk) @ np.append(F0[body.parent + 1][:3, 3], 1.0))[:3]
+    start = (inverse(Tk) @ np.append(F0[body.parent + 1][:3, 3], 1.0))[:3]
     if np.linalg.norm(start) < 1e-9:
         return None
     return _tidy(start), np.zeros(3)
@@ -685,14 +673,14 @@ def mjcf_string(arm: PSM | None = None, *, rigid: bool = False, formulation: str
     base = ET.SubElement(world, "body", name=BASE_BODY)
     ET.SubElement(base, "site", name=FRAME0_SITE, pos="0.0 0.0 0.0", quat=_vec(_quat(X)))
 
-    parent_el, parent_frame = base, _inv(X4)          # base_link's frame expressed in DH frame 0
+    parent_el, parent_frame = base, inverse(X4)          # base_link's frame expressed in DH frame 0
     carriers: list[ET.Element] = []
     polar = POLAR_CHAIN.frames(np.zeros(N_ACTUATED))
     for j in range(N_ACTUATED):
         Fc = fd.carrier_frames[j]
-        el = ET.SubElement(parent_el, "body", name=fd.carrier_names[j], **_pose_attrs(_inv(parent_frame) @ Fc))
-        axis = (_inv(Fc) @ np.append(S[j] * polar[j, :3, 2], 0.0))[:3]
-        pos = (_inv(Fc) @ np.append(polar[j, :3, 3], 1.0))[:3]
+        el = ET.SubElement(parent_el, "body", name=fd.carrier_names[j], **_pose_attrs(inverse(parent_frame) @ Fc))
+        axis = (inverse(Fc) @ np.append(S[j] * polar[j, :3, 2], 0.0))[:3]
+        pos = (inverse(Fc) @ np.append(polar[j, :3, 3], 1.0))[:3]
         kind = "slide" if POLAR_CHAIN.joints[j] == "P" else "hinge"
         jattr = {"name": ACTUATED[j], "type": kind}
         if kind == "hinge":
@@ -710,11 +698,11 @@ def mjcf_string(arm: PSM | None = None, *, rigid: bool = False, formulation: str
         parent_el, parent_frame = el, Fc
     tool_part = next(p for p in fd.parts if p.source == arm.bodies[TOOL_BODY].name)
     ET.SubElement(carriers[tool_part.carrier], "site", name=TOOL_SITE,
-                  **_pose_attrs(_inv(fd.carrier_frames[tool_part.carrier]) @ tool_part.frame))
+                  **_pose_attrs(inverse(fd.carrier_frames[tool_part.carrier]) @ tool_part.frame))
     holder = arm.bodies[TOOL_BODY].parent
     holder_part = next((p for p in fd.parts if p.source == arm.bodies[holder].name and p.kind == "rigid"), None)
     if holder_part is not None:
-        T = _inv(fd.carrier_frames[holder_part.carrier]) @ holder_part.frame @ _trans([0, 0, g.b * math.cos(g.gamma)])
+        T = inverse(fd.carrier_frames[holder_part.carrier]) @ holder_part.frame @ trans(z=g.b * math.cos(g.gamma))
         ET.SubElement(carriers[holder_part.carrier], "site", name=RCM_SITE, pos=_vec(_tidy(T[:3, 3])))
 
     hosts = {p.name: p for p in fd.parts}
@@ -725,7 +713,7 @@ def mjcf_string(arm: PSM | None = None, *, rigid: bool = False, formulation: str
         host_el, host_frame = carriers[part.carrier], fd.carrier_frames[part.carrier]
         if part.attach:
             host_el, host_frame = elements[part.attach], hosts[part.attach].frame
-        el = ET.SubElement(host_el, "body", name=part.name, **_pose_attrs(_inv(host_frame) @ part.frame))
+        el = ET.SubElement(host_el, "body", name=part.name, **_pose_attrs(inverse(host_frame) @ part.frame))
         elements[part.name] = el
         if part.gravcomp:
             el.set("gravcomp", _fmt(part.gravcomp))

@@ -110,6 +110,7 @@ from ._io import atomic_write_text
 from .dh import dh_transforms
 from .model import ACTUATED, BODY_SETS, N_ACTUATED, STAGE_RANGE, TOOL_BODY
 from .psm import PSM
+from .se3 import rot, trans
 
 __all__ = [
     "urdf_string", "write_urdf", "rpy_from_matrix", "matrix_from_rpy", "joint_layout", "link_offsets",
@@ -135,25 +136,10 @@ _MIN_SEGMENT = 1e-9       # m: a shorter segment gets no cylinder
 _LOCK = 1e-12             # |cos pitch| below which an rpy decomposition is treated as gimbal-locked
 
 
-# ---- small rigid-body helpers ---------------------------------------------------------------
-def _trans(x: float = 0.0, y: float = 0.0, z: float = 0.0) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, 3] = (x, y, z)
-    return T
-
-
-def _rot(axis: str, angle: float) -> np.ndarray:
-    c, s = math.cos(angle), math.sin(angle)
-    i, j = {"x": (1, 2), "y": (2, 0), "z": (0, 1)}[axis]
-    T = np.eye(4)
-    T[i, i], T[i, j], T[j, i], T[j, j] = c, -s, s, c
-    return T
-
-
 def matrix_from_rpy(rpy: Sequence[float]) -> np.ndarray:
     """URDF's rotation ``R = Rot_z(yaw) Rot_y(pitch) Rot_x(roll)`` (3, 3) from ``(roll, pitch, yaw)`` [rad]."""
     r, p, y = (float(v) for v in rpy)
-    return (_rot("z", y) @ _rot("y", p) @ _rot("x", r))[:3, :3]
+    return (rot("z", y) @ rot("y", p) @ rot("x", r))[:3, :3]
 
 
 def rpy_from_matrix(R: Any) -> tuple[float, float, float]:
@@ -237,7 +223,7 @@ def parameters_in_frame(pi: Any, T: Any) -> np.ndarray:
 
     >>> from dvrk_model.links import LinkInertial
     >>> link = LinkInertial(2.0, [0.1, 0.0, 0.0], np.diag([0.01, 0.02, 0.02]))
-    >>> pi_A = parameters_in_frame(link.parameters, _trans(0.0, 0.5, 0.0))   # B 0.5 m along y_A
+    >>> pi_A = parameters_in_frame(link.parameters, trans(0.0, 0.5, 0.0))   # B 0.5 m along y_A
     >>> np.round(pi_A[:4], 12).tolist()                                     # m, m c_A
     [2.0, 0.2, 1.0, 0.0]
     """
@@ -412,7 +398,7 @@ def _joint_origins(arm: PSM, layout: JointLayout) -> tuple[np.ndarray, np.ndarra
     for k, (b, j) in enumerate(zip(arm.bodies, layout.joints)):
         r = rows[k]
         th, d = (r.theta + j.zero, r.d) if r.joint == "R" else (r.theta, r.d + j.zero)
-        out.append((np.eye(4) if b.parent < 0 else N[b.parent]) @ _rot("z", th) @ _trans(z=d))
+        out.append((np.eye(4) if b.parent < 0 else N[b.parent]) @ rot("z", th) @ trans(z=d))
         ds.append(d)
     return np.array(out), np.array(ds)
 
@@ -496,7 +482,7 @@ def urdf_string(arm: PSM | None = None, *, names: str = "dvrk", velocity: Sequen
     tool_body = arm.bodies[TOOL_BODY]
     _fixed(robot, f"{TOOL_TIP}_joint", tool_body.name, TOOL_TIP, N[TOOL_BODY], frame=True)
     holder = arm.bodies[tool_body.parent].name
-    _fixed(robot, f"{RCM_FRAME}_joint", holder, RCM_FRAME, N[tool_body.parent] @ _trans(z=g.b * math.cos(g.gamma)),
+    _fixed(robot, f"{RCM_FRAME}_joint", holder, RCM_FRAME, N[tool_body.parent] @ trans(z=g.b * math.cos(g.gamma)),
            frame=True)
 
     ET.indent(robot, space="  ")
