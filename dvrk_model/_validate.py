@@ -38,7 +38,6 @@ __all__ = [
     "batch_shape",
     "brief",
     "finite_result",
-    "is_symbolic",
     "one_line",
     "quote",
 ]
@@ -79,11 +78,6 @@ def one_line(text: str) -> str:
     if text.isprintable():
         return text
     return "".join(c if c.isprintable() or c == " " else repr(c)[1:-1] for c in text)
-
-
-def is_symbolic(*arrays: Any) -> bool:
-    """True if any argument is a numpy object array (e.g. of SymPy expressions)."""
-    return any(isinstance(a, np.ndarray) and a.dtype == object for a in arrays)
 
 
 def _shape_str(shape: Sequence[int | None]) -> str:

@@ -154,6 +154,12 @@ def inspect_urdf(text: str, arm: PSM | None = None) -> str:
         raise UrdfError(f"malformed URDF (XML error: {exc})") from None
     if root.tag != "robot":
         raise UrdfError(f"not a URDF: the root element is <{root.tag}>, not <robot>")
+    from ._limits import check_limit
+
+    try:
+        check_limit("urdf_links", max(len(root.findall("link")), len(root.findall("joint"))), "links of the URDF")
+    except ValueError as exc:
+        raise UrdfError(str(exc)) from None
     joints = {j.get("name"): j for j in root.findall("joint")}
     robot = root.get("name", "?")
 

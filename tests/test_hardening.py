@@ -1087,3 +1087,13 @@ def test_negative_e_notation_is_a_value_for_simulate(capsys):
     from dvrk_model import simulate
 
     assert simulate.main(["--qbar0", "-1e-3", "0", "0.1", "--duration", "0.01", "--quiet"]) == 0
+
+
+def test_check_refuses_a_urdf_with_too_many_links(tmp_path, capsys):
+    """Class 3: a URDF of thousands of links is refused before Pinocchio reads it (it ran for minutes)."""
+    from dvrk_model import check
+
+    many = tmp_path / "many.urdf"
+    many.write_text('<robot name="x">' + "".join(f'<link name="l{i}"/>' for i in range(2000)) + "</robot>")
+    assert check.main(["--urdf", str(many), "--quiet"]) == EXIT_BAD_INPUT
+    assert "exceeds the limit of 1000" in _one_line(capsys.readouterr().err)
