@@ -453,7 +453,8 @@ def test_install_without_a_compiler_succeeds(tmp_path):
     work = tmp_path / "src"
     shutil.copytree(ROOT, work, ignore=shutil.ignore_patterns(".venv*", ".git", "build", "*.so", "__pycache__",
                                                               ".pytest_cache", ".ruff_cache", "*.egg-info"))
-    env = {**os.environ, "CC": "false"}
+    env = {k: v for k, v in os.environ.items() if k != "DVRK_MODEL_NO_EXTENSION"}   # CI's numpy-path run sets it
+    env["CC"] = "false"
     proc = subprocess.run([sys.executable, "-m", "pip", "wheel", ".", "--no-deps", "-w", str(tmp_path / "wheel"), "-v"],
                           capture_output=True, text=True, cwd=work, env=env, timeout=900, check=False)
     if proc.returncode != 0 and ("Could not find a version" in proc.stderr or "No matching distribution" in proc.stderr):
