@@ -640,13 +640,13 @@ def main(argv: list[str] | None = None) -> int:
                            known_limitations=[{"name": r.name, "error": r.error, "tolerance": r.tolerance,
                                                "passed": r.passed} for r in limitations]))
     else:
+        if limitations:                       # first, so that the report ends with the rows that count
+            print(format_table(limitations, "Known limitation (not counted): MuJoCo's own reading of the URDF "
+                                            "(soft mimic equalities; use mjcf/psm.xml)"))
+            print()
         print(format_table(rows, title))
         for what, reason in skipped.items():
             print(f"skipped: {what} rows ({reason})")
-        if limitations:
-            print()
-            print(format_table(limitations, "Known limitation (not counted): MuJoCo's own reading of the URDF "
-                                            "(soft mimic equalities; use mjcf/psm.xml)"))
     return 0 if all_passed(rows) else 1
 
 

@@ -81,8 +81,8 @@ from typing import Any
 
 import numpy as np
 
+from . import psm as _psm  # a module: psm's DEFAULT_LIMITS are made by limits() below
 from ._validate import as_finite_scalar, as_float_array, batch_shape
-from . import psm as _psm          # a module: psm's DEFAULT_LIMITS are made by limits() below
 from .model import ACTUATED
 
 __all__ = [

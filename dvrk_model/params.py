@@ -102,7 +102,7 @@ class ParamsError(ValueError):
 
 def load_params(path: str | os.PathLike[str]) -> PSM:
     """Read a parameter file (``.toml`` or ``.json``) and return the :class:`~dvrk_model.PSM` it describes."""
-    from ._parse import load_document   # size, depth, duplicate keys, numbers beyond float64: named
+    from ._parse import load_document  # size, depth, duplicate keys, numbers beyond float64: named
     from ._validate import quote
 
     data = load_document(path, error=ParamsError)

@@ -38,8 +38,19 @@ from ._validate import SCALE_MAX, as_finite_scalar, as_float_array, as_scale, ba
 from .dh import Chain, DHRow, Tree, frame_jacobian
 from .dynamics import TreeModel
 from .links import IDENTIFIED_FILE, PARAMETER_SETS, LinkInertial, default_links, identified_defaults, is_physical
-from .model import (ACTUATED, BODY_SETS, EFFORT_UNITS, N_ACTUATED, N_CHAIN, TOOL_BODY, UNITS, Body, coupling_matrix,
-                    offsets, psm_bodies)
+from .model import (
+    ACTUATED,
+    BODY_SETS,
+    EFFORT_UNITS,
+    N_ACTUATED,
+    N_CHAIN,
+    TOOL_BODY,
+    UNITS,
+    Body,
+    coupling_matrix,
+    offsets,
+    psm_bodies,
+)
 from .newton_euler import BODY_PARAMETER_NAMES, N_BODY_PARAMETERS
 
 __all__ = ["Geometry", "JointLimits", "Actuation", "PSM", "DEFAULT_G0", "DEFAULT_LIMITS", "POLAR_CHAIN",
@@ -266,7 +277,7 @@ class PSM:
         self._c = offsets(self.bodies)
         self._A.flags.writeable = self._c.flags.writeable = False
         self._chain = Chain(tree.rows[:N_CHAIN])
-        from .backends import select     # the evaluators import this module
+        from .backends import select  # the evaluators import this module
         self._ev = select(self, backend)
         #: the compiled single-state functions, when the extension evaluates: each returns None unless
         #: every argument is one finite state (3,) and the result is finite (then the validated path runs)

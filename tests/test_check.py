@@ -5,8 +5,8 @@ states a yourdfpy bug with mimic joints."""
 from __future__ import annotations
 
 import json
-import re
 import os
+import re
 import subprocess
 import sys
 import types

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _helpers import EXACT, FD, FD_STEP, assert_close, random_links, random_arms
+from _helpers import EXACT, FD, FD_STEP, assert_close, random_arms, random_links
 
 from dvrk_model import PSM, ChainModel
 

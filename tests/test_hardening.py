@@ -18,12 +18,12 @@ import os
 import re
 import signal
 import stat
-import time
 import subprocess
 import sys
 import tempfile
 import textwrap
 import threading
+import time
 import warnings
 from pathlib import Path
 

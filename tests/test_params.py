@@ -8,18 +8,18 @@ form is checked against the LinkInertial it came from; TOML is parsed by the sta
 from __future__ import annotations
 
 import json
-import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
+import tomllib
 from _helpers import random_geometry, random_links
 
 from dvrk_model import PSM, JointLimits, LinkInertial
 from dvrk_model.links import default_links
 from dvrk_model.model import ACTUATED, BODY_SETS, N_ACTUATED
-from dvrk_model.psm import ACTUATION_TERMS, Actuation
 from dvrk_model.params import ParamsError, dumps, load_params, parse_params, save_params
+from dvrk_model.psm import ACTUATION_TERMS, Actuation
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "params_example.toml"

@@ -43,8 +43,19 @@ from dvrk_model import backends as B
 from dvrk_model.model import ACTUATED, N_ACTUATED
 from dvrk_model.psm import DEFAULT_G0, Actuation
 from dvrk_model.simulate import (
-    BACKENDS, BackendUnavailable, ComputedTorque, GravityCompensation, PDGravity, Quintic, SimulationResult, Sinusoid,
-    ZeroTorque, dynamics_backend, main, result_from_samples, simulate,
+    BACKENDS,
+    BackendUnavailable,
+    ComputedTorque,
+    GravityCompensation,
+    PDGravity,
+    Quintic,
+    SimulationResult,
+    Sinusoid,
+    ZeroTorque,
+    dynamics_backend,
+    main,
+    result_from_samples,
+    simulate,
 )
 
 SEED = 11
