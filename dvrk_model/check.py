@@ -640,13 +640,19 @@ def main(argv: list[str] | None = None) -> int:
                            known_limitations=[{"name": r.name, "error": r.error, "tolerance": r.tolerance,
                                                "passed": r.passed} for r in limitations]))
     else:
-        if limitations:                       # first, so that the report ends with the rows that count
-            print(format_table(limitations, "Known limitation (not counted): MuJoCo's own reading of the URDF "
-                                            "(soft mimic equalities; use mjcf/psm.xml)"))
-            print()
         print(format_table(rows, title))
         for what, reason in skipped.items():
             print(f"skipped: {what} rows ({reason})")
+        if limitations:
+            print()
+            table = format_table(limitations, "Known limitation, not counted: MuJoCo's own reading of the URDF "
+                                              "(soft mimic equalities; use mjcf/psm.xml)").splitlines()
+            n_lim = sum(r.passed for r in limitations)
+            table[-1] = f"known-limitation rows: {n_lim} of {len(limitations)} pass (not counted)"
+            print("\n".join(line.replace("  FAIL", "  fail (expected)") for line in table))
+            n_ok = sum(r.passed for r in rows)
+            print(f"\nresult: {n_ok} of {len(rows)} counted checks pass"
+                  + ("" if n_ok == len(rows) else f", {len(rows) - n_ok} FAIL"))
     return 0 if all_passed(rows) else 1
 
 

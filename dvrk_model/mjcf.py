@@ -902,6 +902,7 @@ def load_urdf(urdf_xml: str, arm: PSM) -> MujocoArm:
 
 # ---- the check's rows -------------------------------------------------------------------------
 TOL_QACC = 1e-9           # relative (|Δq̄̈|∞ / max(|q̄̈|∞, ACC_FLOOR)): two exact float64 computations
+TOL_QACC_COUPLED = 1e-3   # relative: --formulation coupled, soft joint equalities (measured 1e-5 to 1e-4)
 ACC_FLOOR = 1.0           # rad/s², m/s²: accelerations below this are compared absolutely
 TOL_MASS = 1e-12          # kg·m², kg
 TOL_BIAS = 1e-11          # N·m, N
@@ -976,10 +977,14 @@ def _model_rows(label: str, ma: MujocoArm, arm: PSM, states: Any, *, actuators: 
         slow = np.abs(qd[moving][:, dry]).min(axis=0) if moving.any() else np.full(dry.size, np.nan)
         fr = (f"on the {int(moving.sum())} of {n} states where MuJoCo's dry friction is saturated; slowest "
               + ", ".join(f"|{ACTUATED[j]} rate| {v:.3g}" for j, v in zip(dry, slow)))
-        if not moving.any():
-            err["qacc"][:] = math.inf
+        if not moving.any():             # e.g. home only: every state at rest, where dry friction holds
+            fr = ("no state away from zero velocity, where MuJoCo's dry friction (a constraint) and the model's "
+                  "f_c sign(q̇) can be compared: not compared (the --rigid rows compare qacc)")
+    tol_qacc = TOL_QACC_COUPLED if ma.coupled else TOL_QACC
+    if ma.coupled:
+        fr = "soft joint equalities" + (f"; {fr}" if fr else "")
     rows = [
-        CheckRow(f"{label}: qacc (mj_forward) = PSM.forward_dynamics, relative", float(err["qacc"].max()), TOL_QACC, fr),
+        CheckRow(f"{label}: qacc (mj_forward) = PSM.forward_dynamics, relative", float(err["qacc"].max()), tol_qacc, fr),
         CheckRow(f"{label}: mj_fullM projected = PSM.mass_matrix + armature", float(err["M"].max()), TOL_MASS),
         CheckRow(f"{label}: qfrc_bias - qfrc_gravcomp projected = PSM.rnea(q, qd, 0)", float(err["bias"].max()), TOL_BIAS),
         CheckRow(f"{label}: {TOOL_SITE} pose = X PSM.fk", float(err["tool"].max()), TOL_POSE),
@@ -987,7 +992,7 @@ def _model_rows(label: str, ma: MujocoArm, arm: PSM, states: Any, *, actuators: 
     ]
     if ma.coupled:
         rows.insert(1, CheckRow(f"{label}: coupled joints' qacc = multiplier x driver's", float(err["coupled"].max()),
-                                TOL_QACC * max(1.0, float(np.abs(fd_ref).max())), "soft joint equalities"))
+                                tol_qacc * max(1.0, float(np.abs(fd_ref).max())), "soft joint equalities"))
     if actuators:
         aid = [mj.mj_name2id(m, mj.mjtObj.mjOBJ_ACTUATOR, nm) for nm in ACTUATED]
         if min(aid) < 0:
@@ -1014,7 +1019,14 @@ def mujoco_rows(arm: PSM, states: Any, mjcf_xml: str | None = None) -> list[Any]
     ``mjcf_xml`` is compared with ``arm`` as it is. Raises ``ModuleNotFoundError`` without MuJoCo.
     """
     if mjcf_xml is not None:
-        return _model_rows("MuJoCo MJCF", load_mjcf(mjcf_xml, arm), arm, states, actuators=True)
+        ma = load_mjcf(mjcf_xml, arm)
+        m = ma.model
+        if not arm.actuation.is_zero and not (np.any(m.dof_damping) or np.any(m.dof_armature)
+                                              or np.any(m.dof_frictionloss)):
+            rigid = _rigid(arm)              # a --rigid export: compare it with the rigid arm, and say so
+            return _model_rows("MuJoCo MJCF (a --rigid export)", load_mjcf(mjcf_xml, rigid), rigid, states,
+                               actuators=True)
+        return _model_rows("MuJoCo MJCF", ma, arm, states, actuators=True)
     rigid = _rigid(arm)
     rows = _model_rows("MuJoCo MJCF --rigid", load_mjcf(mjcf_string(arm, rigid=True), rigid), rigid, states,
                        actuators=True)

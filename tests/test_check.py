@@ -85,8 +85,23 @@ def test_mujoco_rows_join_the_check_and_the_urdf_route_is_reported_apart(capsys)
     _assert_all_pass(rows)
     assert C.main(["--samples", "3", "--quiet"]) == 0           # the failing URDF route is not counted
     out = capsys.readouterr().out
-    assert "Known limitation (not counted): MuJoCo's own reading of the URDF" in out
+    assert "Known limitation, not counted: MuJoCo's own reading of the URDF" in out
     assert "MuJoCo URDF (known limitation): qacc (mj_forward) = PSM.forward_dynamics, relative" in out
+    assert out.rstrip().splitlines()[-1].startswith("result: ") and out.rstrip().endswith("counted checks pass")
+
+
+@pytest.mark.with_mujoco
+def test_mujoco_rows_on_given_rigid_and_coupled_exports(tmp_path, capsys):
+    """``check --mjcf``: a --rigid export is compared with the rigid arm (and says so), a
+    ``--formulation coupled`` export with the soft-equality tolerance; home only (no moving state)
+    does not fail the friction row."""
+    mjcf = pytest.importorskip("dvrk_model.mjcf", reason="MuJoCo (the sim extra) is not installed")
+    for kw, label in (({"rigid": True}, "MuJoCo MJCF (a --rigid export)"), ({"formulation": "coupled"}, "MuJoCo MJCF")):
+        path = tmp_path / "arm.xml"
+        path.write_text(mjcf.mjcf_string(_ne(), **kw))
+        assert C.main(["--mjcf", str(path), "--samples", "5", "--quiet"]) == 0
+        assert f"{label}: qacc (mj_forward)" in capsys.readouterr().out
+    assert C.main(["--samples", "0", "--quiet"]) == 0
 
 
 def _expected(arm: PSM | None = None) -> set[str]:

@@ -425,7 +425,8 @@ def test_coupled_formulation_drift_and_accuracy_are_as_stated():
         rows = M.mujoco_rows(model, states, mjcf_xml=text)
         by = {r.name.split(": ", 1)[1]: r for r in rows}
         qacc = by["qacc (mj_forward) = PSM.forward_dynamics, relative"]
-        assert not qacc.passed and qacc.error <= COUPLED_QACC, qacc          # soft: not exact, but close
+        # soft: not exact (above the exact tier), but within the coupled formulation's stated tolerance
+        assert qacc.passed and M.TOL_QACC < qacc.error <= min(COUPLED_QACC, M.TOL_QACC_COUPLED), qacc
         assert all(r.passed for k, r in by.items() if not k.startswith(("qacc", "coupled"))), rows
 
 
