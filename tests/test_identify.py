@@ -483,13 +483,23 @@ def _identified_or_skip():
 
 
 def test_identified_defaults_predict_the_recording():
+    """The defaults' structure and method (dVRK tree, four actuation terms, SDP), fitted on the recording
+    without its last period, predict that held-out period within the issue's targets; the stored
+    defaults (fitted on all of it) predict it too."""
     arm = _identified_or_skip()
     assert arm.body_set == "dvrk" and arm.geometry.sigma == 0.0
     assert_close(arm.g0, dvrk.g0_from_dvrk(), atol=1e-15, what="g0: the dVRK's gravity")
     samples = idf.process(idf.read_recording(RECORDING))
-    last = samples.subset(slice(samples.n - 1111, None))
-    e = idf.relative_errors(last.tau, idf.predict_samples(arm, last))
+    fit_part, last = samples.subset(slice(0, samples.n - 1111)), samples.subset(slice(samples.n - 1111, None))
+    from dvrk_model import Actuation, PSM
+    from dvrk_model.links import default_links
+
+    prior = PSM(links=default_links("dvrk"), g0=dvrk.g0_from_dvrk(), actuation=Actuation(), backend="newton-euler")
+    held_out = idf.identify(prior, fit_part, "sdp").arm(prior)
+    e = idf.relative_errors(last.tau, idf.predict_samples(held_out, last))
     assert np.all(e <= TARGETS), e
+    e_defaults = idf.relative_errors(last.tau, idf.predict_samples(arm, last))
+    assert np.all(e_defaults <= TARGETS), e_defaults
 
 
 def test_identified_defaults_regenerate(tmp_path):
