@@ -62,6 +62,7 @@ from typing import Any, Callable, Iterable
 import numpy as np
 
 from ._cli import OneLineParser, nonneg_int
+from ._validate import quote
 from ._report import CheckRow, all_passed, format_table, rows_to_json
 from .model import BODY_SETS, N_ACTUATED, TOOL_BODY
 from .psm import PSM, Actuation
@@ -164,7 +165,7 @@ def inspect_urdf(text: str, arm: PSM | None = None) -> str:
     robot = root.get("name", "?")
 
     def fail(reason: str) -> UrdfError:
-        found = ", ".join(sorted(str(n) for n in joints)[:8]) or "none"
+        found = ", ".join(quote(str(n)) for n in sorted(str(n) for n in joints)[:8]) or "none"   # names may hold newlines
         return UrdfError(f"not a dvrk_model PSM URDF (robot {robot!r}): {reason} (joints found: {found})")
 
     names = next((n for n in NAME_SETS if joint_layout(arm, n).actuated[0] in joints), None)

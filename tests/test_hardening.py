@@ -1097,3 +1097,16 @@ def test_check_refuses_a_urdf_with_too_many_links(tmp_path, capsys):
     many.write_text('<robot name="x">' + "".join(f'<link name="l{i}"/>' for i in range(2000)) + "</robot>")
     assert check.main(["--urdf", str(many), "--quiet"]) == EXIT_BAD_INPUT
     assert "exceeds the limit of 1000" in _one_line(capsys.readouterr().err)
+
+
+def test_a_joint_name_with_a_newline_stays_on_one_line(tmp_path, capsys):
+    """Class 6: names read from a URDF are quoted, so a joint name holding '&#10;' cannot add lines."""
+    from dvrk_model import check
+
+    text = (ROOT / "urdf" / "psm.urdf").read_text().replace('<joint name="pitch_end_joint"',
+                                                             '<joint name="evil&#10;second line"')
+    bad = tmp_path / "evil.urdf"
+    bad.write_text(text)
+    assert check.main(["--urdf", str(bad), "--quiet", "--samples", "1"]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "'evil\\nsecond line'" in err
