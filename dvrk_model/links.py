@@ -26,7 +26,7 @@ import numpy as np
 
 from ._validate import as_finite_scalar, as_float_array
 
-__all__ = ["LinkInertial", "cylinder_inertial", "stack_inertials", "stack_parameters", "default_links",
+__all__ = ["LinkInertial", "cylinder_inertial", "stack_parameters", "default_links",
            "identified_defaults", "pseudo_inertia", "is_physical", "DEFAULT_LINKS_FILE", "IDENTIFIED_FILE",
            "PARAMETER_SETS"]
 
@@ -186,12 +186,6 @@ def is_physical(pi: Any) -> bool | np.ndarray:
 def stack_parameters(links: Sequence[LinkInertial]) -> np.ndarray:
     """The standard parameters of ``links`` as an (n, 10) array (for :func:`dvrk_model.newton_euler.rnea`)."""
     return np.array([l.parameters for l in links])
-
-
-def stack_inertials(links: Sequence[LinkInertial]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(m (n,), r_com (n, 3), I_com (n, 3, 3))`` arrays for :func:`dvrk_model.newton_euler.rnea`."""
-    return (np.array([l.mass for l in links]), np.array([l.com for l in links]),
-            np.array([l.inertia for l in links]))
 
 
 def default_links(bodies: str = "dvrk") -> tuple[LinkInertial, ...]:

@@ -59,6 +59,11 @@ __all__ = ["Geometry", "JointLimits", "Actuation", "PSM", "DEFAULT_G0", "DEFAULT
 DEFAULT_G0 = (-9.81, 0.0, 0.0)
 #: The actuation parameters of each actuated joint, in the order of :attr:`PSM.parameters`.
 ACTUATION_TERMS = ("coulomb", "viscous", "offset", "armature")
+_QQQ = ("qbar", "qbar_d", "qbar_dd")
+#: the arguments of PSM's dynamics methods, by method (their names in validation messages)
+_ARGUMENTS = {"rnea": _QQQ, "regressor": _QQQ, "actuator_forces": _QQQ, "gravity": _QQQ[:1],
+              "mass_matrix": _QQQ[:1], "velocity_term": _QQQ[:2], "coriolis": _QQQ[:2],
+              "forward_dynamics": ("qbar", "qbar_d", "tau")}
 
 
 @dataclass(frozen=True)
@@ -455,9 +460,15 @@ class PSM:
             batch_shape(**{k: (v, 1) for k, v in out.items()})
         return out
 
-    def _call(self, name: str, **arrays: Any) -> np.ndarray:
-        """Validate the states, evaluate ``name`` on the evaluator; a non-finite result raises ValueError."""
-        s = self._states(**arrays)
+    def _call(self, name: str, *args: Any) -> np.ndarray:
+        """Evaluate ``name`` on the evaluator: one state straight on the compiled extension when it is
+        in use (it returns None for anything it cannot vouch for: not one finite state, a non-finite
+        result); otherwise validate the states, evaluate, and raise ValueError on a non-finite result."""
+        if self._one is not None:                     # one state on the compiled extension: ~0.3 µs
+            out = getattr(self._one, name)(*args)
+            if out is not None:
+                return out
+        s = self._states(**dict(zip(_ARGUMENTS[name], args)))
         try:
             with np.errstate(all="ignore"):
                 out = getattr(self._ev, name)(*s.values())
@@ -470,43 +481,23 @@ class PSM:
 
         Every body of the tree, no armature, no friction (see :meth:`actuator_forces`).
         """
-        if self._one is not None:                     # one state on the compiled extension: ~0.3 µs
-            out = self._one.rnea(qbar, qbar_d, qbar_dd)
-            if out is not None:
-                return out
-        return self._call("rnea", qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
+        return self._call("rnea", qbar, qbar_d, qbar_dd)
 
     def gravity(self, qbar: Any) -> np.ndarray:
         """Reduced gravity term ``ḡ = Aᵀ g(A q̄ + c)`` (..., 3)."""
-        if self._one is not None:                     # one state on the compiled extension: ~0.3 µs
-            out = self._one.gravity(qbar)
-            if out is not None:
-                return out
-        return self._call("gravity", qbar=qbar)
+        return self._call("gravity", qbar)
 
     def velocity_term(self, qbar: Any, qbar_d: Any) -> np.ndarray:
         """Reduced velocity term ``C̄ q̄̇ = Aᵀ C(q, A q̄̇) A q̄̇`` (..., 3)."""
-        if self._one is not None:                     # one state on the compiled extension: ~0.3 µs
-            out = self._one.velocity_term(qbar, qbar_d)
-            if out is not None:
-                return out
-        return self._call("velocity_term", qbar=qbar, qbar_d=qbar_d)
+        return self._call("velocity_term", qbar, qbar_d)
 
     def mass_matrix(self, qbar: Any) -> np.ndarray:
         """Reduced rigid-body inertia ``B̄ = Aᵀ B(q) A`` (..., 3, 3) (without armature)."""
-        if self._one is not None:                     # one state on the compiled extension: ~0.3 µs
-            out = self._one.mass_matrix(qbar)
-            if out is not None:
-                return out
-        return self._call("mass_matrix", qbar=qbar)
+        return self._call("mass_matrix", qbar)
 
     def coriolis(self, qbar: Any, qbar_d: Any) -> np.ndarray:
         """Reduced Christoffel matrix ``C̄ = Aᵀ C(q, A q̄̇) A`` (..., 3, 3)."""
-        if self._one is not None:                     # one state on the compiled extension: ~0.3 µs
-            out = self._one.coriolis(qbar, qbar_d)
-            if out is not None:
-                return out
-        return self._call("coriolis", qbar=qbar, qbar_d=qbar_d)
+        return self._call("coriolis", qbar, qbar_d)
 
     def regressor(self, qbar: Any, qbar_d: Any, qbar_dd: Any) -> np.ndarray:
         """``Ȳ`` (..., 3, p) with ``regressor @ parameters == actuator_forces`` (SPEC §13).
@@ -515,19 +506,11 @@ class PSM:
         :func:`dvrk_model.newton_euler.regressor`), then per actuated joint j
         ``e_j (sign q̄̇_j, q̄̇_j, 1, q̄̈_j)``. Independent of the parameters.
         """
-        if self._one is not None:                     # one state on the compiled extension: ~0.3 µs
-            out = self._one.regressor(qbar, qbar_d, qbar_dd)
-            if out is not None:
-                return out
-        return self._call("regressor", qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
+        return self._call("regressor", qbar, qbar_d, qbar_dd)
 
     def actuator_forces(self, qbar: Any, qbar_d: Any, qbar_dd: Any) -> np.ndarray:
         """What the motors supply (..., 3): ``τ̄ + I_a q̄̈ + f_c sign(q̄̇) + f_v q̄̇ + f_o`` (N·m, N·m, N)."""
-        if self._one is not None:                     # one state on the compiled extension: ~0.3 µs
-            out = self._one.actuator_forces(qbar, qbar_d, qbar_dd)
-            if out is not None:
-                return out
-        return self._call("actuator_forces", qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
+        return self._call("actuator_forces", qbar, qbar_d, qbar_dd)
 
     def forward_dynamics(self, qbar: Any, qbar_d: Any, tau: Any) -> np.ndarray:
         """Accelerations (..., 3) that the actuator forces ``tau`` (..., 3) produce: the inverse of
@@ -536,11 +519,7 @@ class PSM:
         Friction is evaluated at the given velocity, with ``sign(0) = 0`` (no stiction: at exactly
         zero velocity the Coulomb term is zero).
         """
-        if self._one is not None:                     # one state on the compiled extension: ~0.3 µs
-            out = self._one.forward_dynamics(qbar, qbar_d, tau)
-            if out is not None:
-                return out
-        return self._call("forward_dynamics", qbar=qbar, qbar_d=qbar_d, tau=tau)
+        return self._call("forward_dynamics", qbar, qbar_d, tau)
 
     def potential_energy(self, qbar: Any) -> np.ndarray:
         """Potential energy ``U = −Σ m_k g0ᵀ p_Ck`` [J] (...,), zero with every CoM at the RCM."""
