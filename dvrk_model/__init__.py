@@ -13,7 +13,7 @@ are used by the URDF export and the cross-checks (:mod:`dvrk_model.urdf`,
 """
 
 from .dh import Chain, DHRow, Tree
-from .dynamics import ChainModel, TreeModel
+from .dynamics import TreeModel
 from .links import LinkInertial, cylinder_inertial, default_links
 from .model import Body, psm_bodies
 from .psm import DEFAULT_G0, DEFAULT_LIMITS, POLAR_CHAIN, PSM, Actuation, Geometry, JointLimits
@@ -22,7 +22,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "PSM", "Geometry", "JointLimits", "Actuation", "DEFAULT_G0", "DEFAULT_LIMITS", "POLAR_CHAIN",
-    "Body", "psm_bodies", "Chain", "Tree", "DHRow", "ChainModel", "TreeModel", "LinkInertial",
+    "Body", "psm_bodies", "Chain", "Tree", "DHRow", "TreeModel", "LinkInertial",
     "cylinder_inertial", "default_links",
     "__version__",
 ]

@@ -296,8 +296,8 @@ def pinocchio_rows(arm: PSM, urdf_xml: str, states: States, progress: bool = Fal
     tau_ref, B_ref = arm.rnea(q, qd, qdd), arm.mass_matrix(q)
     h_ref, g_ref, C_ref = arm.velocity_term(q, qd), arm.gravity(q), arm.coriolis(q, qd)
     qt = arm.joint_map(q)
-    taut_ref = arm.full.rnea(qt, qd @ A.T, qdd @ A.T)[:, moving]
-    Bt_ref = arm.full.mass_matrix(qt)[:, moving][:, :, moving]
+    taut_ref = arm.tree_model.rnea(qt, qd @ A.T, qdd @ A.T)[:, moving]
+    Bt_ref = arm.tree_model.mass_matrix(qt)[:, moving][:, :, moving]
     Y_ref = arm.regressor(q, qd, qdd)[..., :10 * arm.n]
     # forward dynamics: the model's accelerations for a torque the model did not produce
     tau_in = tau_ref + np.linspace(-1.0, 1.0, N_ACTUATED)
@@ -369,7 +369,7 @@ def pinocchio_rows(arm: PSM, urdf_xml: str, states: States, progress: bool = Fal
                        abs(mt.velocityLimit[iv] - abs(mult) * DEFAULT_VELOCITY[j]),
                        abs(mt.effortLimit[iv] - abs(mult) * arm.limits.effort[j]))
     dyn_err = max(np.abs(m3.damping[im] - act.viscous).max(), np.abs(m3.friction[im] - act.coulomb).max())
-    par_err = np.abs(pin_par - M_par @ arm.full.parameters.ravel()).max()
+    par_err = np.abs(pin_par - M_par @ arm.tree_model.parameters.ravel()).max()
     K, D = TOL_KINEMATICS, TOL_DYNAMICS
     return [
         _row("pin mimic: tool_tip pose = PSM.fk", out["tip"], K),

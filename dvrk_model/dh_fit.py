@@ -29,7 +29,7 @@ at q = 0 (a line for a revolute joint, a direction for a prismatic one). So:
    already lumped the bodies of fixed joints into their parent, e.g. ``ee_link``
    and ``tool0`` into the last link) is re-expressed in DH frame i:
    ``r_{i,Ci} = R_Xᵀ (c − p_X)``, ``Ī_i = R_Xᵀ I_c R_X``; gravity in DH frame 0 is
-   ``g0 = R_Bᵀ g_world``. The result is a :class:`~dvrk_model.dynamics.ChainModel`.
+   ``g0 = R_Bᵀ g_world``. The result is a :class:`~dvrk_model.dynamics.TreeModel`.
 
 Joint forces map as ``τ_URDF = s ⊙ τ_DH`` (virtual work), ``B_URDF = S B_DH S``
 with ``S = diag(s)``. :func:`compare` checks the hand-written Newton–Euler
@@ -51,7 +51,7 @@ import numpy as np
 
 from ._report import CheckRow
 from .dh import Chain
-from .dynamics import ChainModel
+from .dynamics import TreeModel
 from .links import LinkInertial
 from .se3 import frame_change, homogeneous, inverse, rotation_angle
 
@@ -90,7 +90,7 @@ class DHFit:
     link_frames: np.ndarray
     tool: np.ndarray
     tool_frame: str | None
-    dynamics: ChainModel
+    dynamics: TreeModel
     axis_error: np.ndarray
     axis_distance: np.ndarray
     frame_variation: np.ndarray
@@ -420,7 +420,7 @@ def fit_dh(model: Any, chain: Chain, joints: Sequence[str], tool: str | None = N
         arr.flags.writeable = False
     return DHFit(chain=chain, joint_names=tuple(names), joint_ids=tuple(ids), idx_q=tuple(idx_q),
                  idx_v=tuple(idx_v), signs=s, offsets=o, base=B, link_frames=X, tool=E, tool_frame=tool,
-                 dynamics=ChainModel(chain, tuple(links), g0), axis_error=ang, axis_distance=dist,
+                 dynamics=TreeModel(chain, tuple(links), g0), axis_error=ang, axis_distance=dist,
                  frame_variation=var)
 
 

@@ -54,6 +54,12 @@ Gravity: the recorded dVRK arm and the WPI-AIM model use ``(0, 0, −9.81)`` m/s
 dVRK base frame (``DVRK_GRAVITY``); in package frame 0 that is ``Xᵀ g = (−9.81, 0, 0)``,
 the package's default ``g0`` (tool straight down at home).
 
+Every arm: each function takes ``arm=``, the name of a shipped arm (``"classic"``, the default;
+``"si"`` when present) or a :class:`~dvrk_model.PSM`, which carries its own joint map and tool; the
+numbers above are the Classic's, read from its description (``dvrk_model/data/arms/classic.toml``,
+:mod:`dvrk_model.arm`). ``tool`` names an instrument of the arm's generation (default: the arm's,
+or the PSM's); ``tool_length=`` (m) overrides it (and admits an instrument of another generation).
+
 Arrays: ``q``, ``qd``, ``qdd``, ``tau`` and their barred versions have shape ``(3,)`` or
 ``(..., 3)`` for a batch; poses are ``(..., 4, 4)``. Units: m, rad, N, N·m, m/s².
 
@@ -81,9 +87,9 @@ from typing import Any
 
 import numpy as np
 
-from . import psm as _psm  # a module: psm's DEFAULT_LIMITS are made by limits() below
-from ._validate import as_finite_scalar, as_float_array, batch_shape
-from .model import ACTUATED
+from ._validate import as_float_array, batch_shape
+from .arm import Arm, load_arm
+from .psm import PSM
 
 __all__ = [
     "TOOLS", "DEFAULT_TOOL", "L_RCC", "SIGNS", "X", "Y",
@@ -92,61 +98,84 @@ __all__ = [
     "tool_pose", "frames", "limits", "g0_from_dvrk", "g0_to_dvrk",
 ]
 
+_CLASSIC = load_arm("classic")
+_CMAP = _CLASSIC.controller
 
-def _frozen(a: Any, dtype: Any = float) -> np.ndarray:
-    arr = np.array(a, dtype=dtype)
-    arr.flags.writeable = False
-    return arr
-
-
-# Tool name (sawIntuitiveResearchKit share/tool/*.json) → length l_tool [m]: the d of its
-# first (roll) row, from the instrument base to the tip.
-TOOLS: dict[str, float] = {
-    "LARGE_NEEDLE_DRIVER_400006": 0.4162,
-}
-DEFAULT_TOOL = "LARGE_NEEDLE_DRIVER_400006"
-
-L_RCC = 0.4318      # [m] instrument base to RCM at q3 = 0 (PSM.json insertion offset)
-
-SIGNS = _frozen([-1, -1, 1], int)          # diagonal of S: q̄ = S q + s
-_S = _frozen(SIGNS, float)
-
-# dVRK base frame ← package frame 0 (rotation only: both origins at the RCM)
-X = _frozen([[0, 1, 0],
-             [0, 0, 1],
-             [1, 0, 0]], int)
-# tool side: dVRK frame 4 = X · T_0^5 · Y, Y = Rot_z(π)
-Y = _frozen([[-1, 0, 0],
-             [0, -1, 0],
-             [0, 0, 1]], int)
+# The Classic's numbers, read from its description (backward-compatible names).
+#: Tool name (sawIntuitiveResearchKit share/tool/*.json) → length l_tool [m], every generation.
+TOOLS: dict[str, float] = {name: ins.tool_length for name, ins in _CLASSIC.instruments.items()}
+DEFAULT_TOOL = _CLASSIC.default_instrument
+L_RCC = float(_CLASSIC.constants["L_RCC"])      # [m] instrument base to RCM at q3 = 0 (PSM.json insertion offset)
+SIGNS = _CMAP.signs                              # diagonal of S: q̄ = S q + s
+X = _CMAP.base_rotation                          # dVRK base frame ← package frame 0
+Y = _CMAP.tool_rotation                          # tool side: dVRK frame 4 = X · T_0^5 · Y, Y = Rot_z(π)
+DVRK_LOWER = _CMAP.lower                         # PSM.json limits: rad, rad, m
+DVRK_UPPER = _CMAP.upper
+DVRK_EFFORT = _CMAP.effort                       # N·m, N·m, N
+JOINT_NAMES = _CMAP.joint_names
+DVRK_GRAVITY = _CMAP.gravity                     # m/s² in the dVRK PSM base frame
 
 
 def _homogeneous(R: np.ndarray) -> np.ndarray:
     T = np.eye(4)
     T[:3, :3] = R
-    return _frozen(T)
+    T.flags.writeable = False
+    return T
 
 
-_X4 = _homogeneous(X)
-_Y4 = _homogeneous(Y)
-_XF = _frozen(X, float)
+_PSMS: dict[str, Any] = {}
 
-# Limits in the dVRK's own joint values (PSM.json): rad, rad, m; efforts N·m, N·m, N
-DVRK_LOWER = _frozen([-1.588, -0.925025, 0.0])
-DVRK_UPPER = _frozen([1.588, 0.925025, 0.24])
-DVRK_EFFORT = _frozen([3.316101, 3.316101, 9.877926])
-JOINT_NAMES = ACTUATED
 
-# Gravity in the dVRK PSM base frame [m/s²] (the recorded arm, the WPI-AIM model)
-DVRK_GRAVITY = _frozen([0.0, 0.0, -9.81])
+def _resolve(arm: Any) -> tuple[Arm, Any]:
+    """``(arm description, the PSM or None)`` of ``arm``: a shipped arm name, an Arm or a PSM."""
+    if arm is None:
+        return _CLASSIC, None
+    if isinstance(arm, (str, Arm)):
+        desc = load_arm(arm)
+        if desc.controller is None:
+            raise ValueError(f"arm {desc.name!r} has no dVRK controller joint map")
+        return desc, None
+    desc = getattr(arm, "arm", None)
+    if not isinstance(desc, Arm) or not hasattr(arm, "fk"):
+        raise ValueError(f"arm must be an arm name ('classic', 'si', …) or a dvrk_model.PSM; got {type(arm).__name__}")
+    if desc.controller is None:
+        raise ValueError(f"arm {desc.name!r} has no dVRK controller joint map")
+    return desc, arm
+
+
+def _model(arm: Any) -> Any:
+    """A PSM for kinematics: ``arm`` itself, or the default model of the named arm (cached)."""
+    desc, psm = _resolve(arm)
+    if psm is not None:
+        return psm
+    if desc.name not in _PSMS or _PSMS[desc.name].arm is not desc:
+        _PSMS[desc.name] = PSM(arm=desc, backend="newton-euler")
+    return _PSMS[desc.name]
+
+
+def _length_of(arm: Any, tool: str | None, tool_length: float | None) -> float:
+    desc, psm = _resolve(arm)
+    if tool is None and tool_length is None and psm is not None:
+        tool, tool_length = psm.tool, psm.tool_length
+    return desc.tool_length(tool, tool_length=tool_length)
+
+
+def _signs(arm: Any) -> np.ndarray:
+    return _resolve(arm)[0].controller.signs.astype(float)
+
+
+def _offset(arm: Any, tool: str | None, length: float | None) -> np.ndarray:
+    desc, _ = _resolve(arm)
+    return desc.controller_offset(tool_length=_length_of(arm, tool, length))
 
 
 # ---- tools and the affine map ----------------------------------------------------------------
-def tool_length_of(tool: str = DEFAULT_TOOL, *, tool_length: float | None = None) -> float:
-    """The tool's length l_tool [m]: ``tool_length`` if given, else ``TOOLS[tool]``.
+def tool_length_of(tool: str | None = None, *, tool_length: float | None = None, arm: Any = "classic") -> float:
+    """The tool's length l_tool [m]: ``tool_length`` if given, else the length of the instrument ``tool``
+    (default: the arm's default instrument, or the PSM's tool).
 
-    An unknown tool name raises ``ValueError`` naming it and the known ones; a length
-    must be finite and > 0.
+    An unknown tool name, or one of another arm generation, raises ``ValueError`` naming it and
+    the known ones; a length must be finite and > 0.
 
     >>> tool_length_of()
     0.4162
@@ -157,34 +186,18 @@ def tool_length_of(tool: str = DEFAULT_TOOL, *, tool_length: float | None = None
     ...
     ValueError: unknown dVRK tool 'SCISSORS'; known tools: LARGE_NEEDLE_DRIVER_400006 (or pass tool_length= in m)
     """
-    if tool_length is not None:
-        length = as_finite_scalar("tool_length", tool_length)
-        if length <= 0:
-            raise ValueError(f"tool_length must be > 0 m; got {length}")
-        return length
-    if not isinstance(tool, str) or tool not in TOOLS:
-        known = ", ".join(sorted(TOOLS))
-        raise ValueError(f"unknown dVRK tool {tool!r}; known tools: {known} (or pass tool_length= in m)")
-    return TOOLS[tool]
+    return _length_of(arm, tool, tool_length)
 
 
-def affine_map(tool: str = DEFAULT_TOOL, *, tool_length: float | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """``(S, s)`` of ``q̄ = S q + s``: S (3, 3) diagonal of ±1, s (3,) = (0, 0, −(L_RCC − l_tool)) [rad, rad, m]."""
-    length = _length(tool, tool_length)
-    return np.diag(_S), np.array([0.0, 0.0, -(L_RCC - length)])
+def affine_map(tool: str | None = None, *, tool_length: float | None = None,
+               arm: Any = "classic") -> tuple[np.ndarray, np.ndarray]:
+    """``(S, s)`` of ``q̄ = S q + s``: S (m, m) diagonal of ±1, s (m,) (Classic: (0, 0, −(L_RCC − l_tool)))."""
+    return np.diag(_signs(arm)), _offset(arm, tool, tool_length)
 
 
-def _length(tool: str, length: float | None) -> float:
-    return tool_length_of(tool, tool_length=length)
-
-
-def _offset(tool: str, length: float | None) -> np.ndarray:
-    return np.array([0.0, 0.0, -(L_RCC - _length(tool, length))])
-
-
-def _vectors(**arrays: Any) -> dict[str, np.ndarray | None]:
-    """Validate (..., 3) arrays (None passes through); their batch shapes must broadcast."""
-    out = {k: None if v is None else as_float_array(k, v, (3,), batch=True) for k, v in arrays.items()}
+def _vectors(m: int, **arrays: Any) -> dict[str, np.ndarray | None]:
+    """Validate (..., m) arrays (None passes through); their batch shapes must broadcast."""
+    out = {k: None if v is None else as_float_array(k, v, (m,), batch=True) for k, v in arrays.items()}
     given = {k: (v, 1) for k, v in out.items() if v is not None}
     if len(given) > 1:
         batch_shape(**given)
@@ -192,92 +205,97 @@ def _vectors(**arrays: Any) -> dict[str, np.ndarray | None]:
 
 
 # ---- joints and efforts ----------------------------------------------------------------------
-def joints_from_dvrk(q: Any, qd: Any = None, qdd: Any = None, tool: str = DEFAULT_TOOL, *,
-                     tool_length: float | None = None) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+def joints_from_dvrk(q: Any, qd: Any = None, qdd: Any = None, tool: str | None = None, *,
+                     tool_length: float | None = None,
+                     arm: Any = "classic") -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
     """dVRK joint values → home coordinates: ``(q̄, q̄̇, q̄̈) = (S q + s, S q̇, S q̈)``.
 
-    ``q`` (..., 3): yaw [rad], pitch [rad], insertion [m] as the controller measures them;
-    ``qd``, ``qdd`` their rates (rad/s, m/s; rad/s², m/s²), or None (then None is returned
-    in their place). ``tool``/``tool_length`` set the insertion offset (see :func:`tool_length_of`).
+    ``q`` (..., m): the controller's values (Classic: yaw [rad], pitch [rad], insertion [m]);
+    ``qd``, ``qdd`` their rates, or None (then None is returned in their place).
+    ``tool``/``tool_length`` set the insertion offset (see :func:`tool_length_of`); ``arm`` a name or a PSM.
     """
-    v = _vectors(q=q, qd=qd, qdd=qdd)
-    s = _offset(tool, tool_length)
-    return (v["q"] * _S + s,
-            None if v["qd"] is None else v["qd"] * _S,
-            None if v["qdd"] is None else v["qdd"] * _S)
+    S = _signs(arm)
+    v = _vectors(S.size, q=q, qd=qd, qdd=qdd)
+    s = _offset(arm, tool, tool_length)
+    return (v["q"] * S + s,
+            None if v["qd"] is None else v["qd"] * S,
+            None if v["qdd"] is None else v["qdd"] * S)
 
 
-def joints_to_dvrk(qbar: Any, qbar_d: Any = None, qbar_dd: Any = None, tool: str = DEFAULT_TOOL, *,
-                   tool_length: float | None = None) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+def joints_to_dvrk(qbar: Any, qbar_d: Any = None, qbar_dd: Any = None, tool: str | None = None, *,
+                   tool_length: float | None = None,
+                   arm: Any = "classic") -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
     """Home coordinates → dVRK joint values: ``(q, q̇, q̈) = (S (q̄ − s), S q̄̇, S q̄̈)``; inverse of :func:`joints_from_dvrk`."""
-    v = _vectors(qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
-    s = _offset(tool, tool_length)
-    return ((v["qbar"] - s) * _S,
-            None if v["qbar_d"] is None else v["qbar_d"] * _S,
-            None if v["qbar_dd"] is None else v["qbar_dd"] * _S)
+    S = _signs(arm)
+    v = _vectors(S.size, qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
+    s = _offset(arm, tool, tool_length)
+    return ((v["qbar"] - s) * S,
+            None if v["qbar_d"] is None else v["qbar_d"] * S,
+            None if v["qbar_dd"] is None else v["qbar_dd"] * S)
 
 
-def efforts_from_dvrk(tau: Any) -> np.ndarray:
-    """dVRK joint efforts (..., 3) [N·m, N·m, N] → home-coordinate efforts ``τ̄ = S τ`` (power-preserving)."""
-    return as_float_array("tau", tau, (3,), batch=True) * _S
+def efforts_from_dvrk(tau: Any, *, arm: Any = "classic") -> np.ndarray:
+    """dVRK joint efforts (..., m) [N·m or N] → home-coordinate efforts ``τ̄ = S τ`` (power-preserving)."""
+    S = _signs(arm)
+    return as_float_array("tau", tau, (S.size,), batch=True) * S
 
 
-def efforts_to_dvrk(tau_bar: Any) -> np.ndarray:
-    """Home-coordinate efforts ``τ̄`` (..., 3) [N·m, N·m, N] → dVRK joint efforts ``τ = S τ̄`` (e.g. of ``PSM.rnea``)."""
-    return as_float_array("tau_bar", tau_bar, (3,), batch=True) * _S
+def efforts_to_dvrk(tau_bar: Any, *, arm: Any = "classic") -> np.ndarray:
+    """Home-coordinate efforts ``τ̄`` (..., m) → dVRK joint efforts ``τ = S τ̄`` (e.g. of ``PSM.rnea``)."""
+    S = _signs(arm)
+    return as_float_array("tau_bar", tau_bar, (S.size,), batch=True) * S
 
 
 # ---- frames ----------------------------------------------------------------------------------
-def _arm(arm: Any) -> Any:
-    if arm is None:
-        return _psm.PSM()
-    if not isinstance(arm, _psm.PSM):
-        raise ValueError(f"arm must be a dvrk_model.PSM; got {type(arm).__name__}")
-    return arm
-
-
-def tool_pose(q: Any, arm: Any = None, tool: str = DEFAULT_TOOL, *,
+def tool_pose(q: Any, arm: Any = None, tool: str | None = None, *,
               tool_length: float | None = None) -> np.ndarray:
-    """The controller's frame 4 (tool roll frame at roll = 0) in the dVRK base frame (..., 4, 4).
+    """The controller's tool frame (Classic: frame 4, the tool roll frame at roll = 0) in the dVRK base
+    frame (..., 4, 4).
 
     Computed through the package: ``X · arm.fk(S q + s) · Y``. Origin the tool tip [m], z along
-    the shaft (towards the tip). ``q`` (..., 3) dVRK joint values; ``arm`` a
-    :class:`~dvrk_model.PSM` (default ``PSM()``; the tool pose does not depend on its geometry).
+    the shaft (towards the tip). ``q`` (..., m) dVRK joint values; ``arm`` an arm name or a
+    :class:`~dvrk_model.PSM` (default ``"classic"``; the tool pose does not depend on its geometry).
     """
-    qbar = joints_from_dvrk(q, tool=tool, tool_length=tool_length)[0]
-    return _X4 @ _arm(arm).fk(qbar) @ _Y4
+    desc, _ = _resolve(arm)
+    qbar = joints_from_dvrk(q, tool=tool, tool_length=tool_length, arm=arm)[0]
+    c = desc.controller
+    return _homogeneous(c.base_rotation) @ _model(arm).fk(qbar) @ _homogeneous(c.tool_rotation)
 
 
-def frames(q: Any, arm: Any = None, tool: str = DEFAULT_TOOL, *,
+def frames(q: Any, arm: Any = None, tool: str | None = None, *,
            tool_length: float | None = None) -> np.ndarray:
-    """The package's DH frames ``T_0^i``, i = 0…5, at dVRK joint values, in the dVRK base frame (..., 6, 4, 4).
+    """The package's DH frames along the tool's path (Classic: ``T_0^i``, i = 0…5) at dVRK joint values,
+    in the dVRK base frame (..., k + 1, 4, 4).
 
-    ``X · arm.frames(S q + s)``: frame 1's origin is the parallelogram's back pivot P1, frame 3's
-    the insertion-link pivot P3, frame 5 the tool tip (its z the shaft; the controller's frame 4
-    is frame 5 times ``Y``). They depend on ``arm.geometry`` (default ``PSM()``).
+    ``X · arm.frames(S q + s)``: for the Classic frame 1's origin is the parallelogram's back pivot
+    P1, frame 3's the insertion-link pivot P3, frame 5 the tool tip (its z the shaft; the
+    controller's frame 4 is frame 5 times ``Y``). They depend on the arm's geometry.
     """
-    qbar = joints_from_dvrk(q, tool=tool, tool_length=tool_length)[0]
-    return _X4 @ _arm(arm).frames(qbar)
+    desc, _ = _resolve(arm)
+    qbar = joints_from_dvrk(q, tool=tool, tool_length=tool_length, arm=arm)[0]
+    return _homogeneous(desc.controller.base_rotation) @ _model(arm).frames(qbar)
 
 
 # ---- limits and gravity ----------------------------------------------------------------------
-def limits(tool: str = DEFAULT_TOOL, *, tool_length: float | None = None) -> Any:
-    """The dVRK joint limits (``DVRK_LOWER``, ``DVRK_UPPER``, ``DVRK_EFFORT``) in home coordinates q̄.
+def limits(tool: str | None = None, *, tool_length: float | None = None, arm: Any = "classic") -> Any:
+    """The controller's joint limits (Classic: ``DVRK_LOWER``, ``DVRK_UPPER``, ``DVRK_EFFORT``) in home
+    coordinates q̄ (a :class:`~dvrk_model.JointLimits`).
 
     Bounds go through the affine map and are re-sorted per joint (a − sign swaps them);
-    effort magnitudes are unchanged. For the Large Needle Driver the insertion range is
-    [−0.0156, 0.2244] m.
+    effort magnitudes are unchanged. For the Classic with the Large Needle Driver the insertion
+    range is [−0.0156, 0.2244] m.
     """
-    s = _offset(tool, tool_length)
-    a, b = DVRK_LOWER * _S + s, DVRK_UPPER * _S + s
-    return _psm.JointLimits(lower=np.minimum(a, b), upper=np.maximum(a, b), effort=DVRK_EFFORT.copy(), names=JOINT_NAMES)
+    desc, _ = _resolve(arm)
+    return desc.limits(tool_length=_length_of(arm, tool, tool_length))
 
 
-def g0_from_dvrk(g_dvrk: Any = DVRK_GRAVITY) -> np.ndarray:
-    """Gravity (3,) [m/s²] in the dVRK base frame → the package's ``g0`` in frame 0: ``Xᵀ g``."""
-    return _XF.T @ as_float_array("g_dvrk", g_dvrk, (3,))
+def g0_from_dvrk(g_dvrk: Any = None, *, arm: Any = "classic") -> np.ndarray:
+    """Gravity (3,) [m/s²] in the dVRK base frame (default: the arm's) → the package's ``g0`` in frame 0: ``Xᵀ g``."""
+    c = _resolve(arm)[0].controller
+    g = c.gravity if g_dvrk is None else g_dvrk
+    return c.base_rotation.astype(float).T @ as_float_array("g_dvrk", g, (3,))
 
 
-def g0_to_dvrk(g0: Any) -> np.ndarray:
+def g0_to_dvrk(g0: Any, *, arm: Any = "classic") -> np.ndarray:
     """The package's ``g0`` (3,) [m/s²] in frame 0 → gravity in the dVRK base frame: ``X g0``."""
-    return _XF @ as_float_array("g0", g0, (3,))
+    return _resolve(arm)[0].controller.base_rotation.astype(float) @ as_float_array("g0", g0, (3,))

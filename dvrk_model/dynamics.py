@@ -19,7 +19,7 @@ Every function also takes the tree's ``parents`` and, where it says so, a consta
 projection ``A`` (n, m) to reduced coordinates q = A q̄ + c (SPEC §8: ``Aᵀ g``, ``Aᵀ B A``,
 ``Aᵀ C A``, ``Aᵀ Y``), computed with m Newton–Euler calls instead of n.
 
-:class:`TreeModel` (alias ``ChainModel``) bundles a :class:`~dvrk_model.dh.Tree` or
+:class:`TreeModel` bundles a :class:`~dvrk_model.dh.Tree` or
 :class:`~dvrk_model.dh.Chain`, its body inertials and gravity, validates states, and
 exposes these as methods.
 Shapes: q, q̇, q̈, τ ``(..., n)``; B, C ``(..., n, n)``; leading axes are a batch.
@@ -39,7 +39,7 @@ from .links import LinkInertial, stack_parameters
 from .newton_euler import regressor as _regressor
 from .newton_euler import rnea
 
-__all__ = ["ChainModel", "TreeModel", "gravity", "velocity_term", "mass_matrix", "coriolis", "forward_dynamics",
+__all__ = ["TreeModel", "gravity", "velocity_term", "mass_matrix", "coriolis", "forward_dynamics",
            "regressor", "solve"]
 
 _NO_GRAVITY = np.zeros(3)
@@ -120,14 +120,14 @@ class TreeModel:
     9.81
     """
 
-    chain: Tree
+    tree: Tree
     links: tuple[LinkInertial, ...]
     g0: Any = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         links = tuple(self.links)
-        if len(links) != self.chain.n or not all(isinstance(l, LinkInertial) for l in links):
-            raise ValueError(f"links must be {self.chain.n} LinkInertial objects (one per joint); got {len(links)}")
+        if len(links) != self.tree.n or not all(isinstance(l, LinkInertial) for l in links):
+            raise ValueError(f"links must be {self.tree.n} LinkInertial objects (one per joint); got {len(links)}")
         g0 = as_float_array("g0", self.g0, (3,)).copy()
         g0.flags.writeable = False
         object.__setattr__(self, "links", links)
@@ -141,7 +141,12 @@ class TreeModel:
 
     @property
     def n(self) -> int:
-        return self.chain.n
+        return self.tree.n
+
+    @property
+    def chain(self) -> Tree:
+        """Deprecated alias of :attr:`tree` (kept for modules not yet renamed)."""
+        return self.tree
 
     def _state(self, **arrays: Any) -> dict[str, np.ndarray]:
         out = {k: as_float_array(k, v, (self.n,), batch=True) for k, v in arrays.items()}
@@ -151,40 +156,40 @@ class TreeModel:
     def rnea(self, q: Any, qd: Any, qdd: Any) -> np.ndarray:
         """Inverse dynamics ``τ = B q̈ + C q̇ + g`` (..., n)."""
         s = self._state(q=q, qd=qd, qdd=qdd)
-        tau = rnea(self.chain.table(s["q"]), self.chain.joints, s["qd"], s["qdd"], self._pi, self.g0,
-                   self.chain.parents)
+        tau = rnea(self.tree.table(s["q"]), self.tree.joints, s["qd"], s["qdd"], self._pi, self.g0,
+                   self.tree.parents)
         return finite_result("TreeModel.rnea", tau, **s)
 
     def gravity(self, q: Any) -> np.ndarray:
         """Gravity term ``g(q)`` (..., n)."""
-        return gravity(self.chain.table(self._state(q=q)["q"]), self.chain.joints, self._pi, self.g0, self.chain.parents)
+        return gravity(self.tree.table(self._state(q=q)["q"]), self.tree.joints, self._pi, self.g0, self.tree.parents)
 
     def velocity_term(self, q: Any, qd: Any) -> np.ndarray:
         """Coriolis and centrifugal term ``C(q, q̇) q̇`` (..., n)."""
         s = self._state(q=q, qd=qd)
-        h = velocity_term(self.chain.table(s["q"]), self.chain.joints, s["qd"], self._pi, self.chain.parents)
+        h = velocity_term(self.tree.table(s["q"]), self.tree.joints, s["qd"], self._pi, self.tree.parents)
         return finite_result("TreeModel.velocity_term", h, **s)
 
     def mass_matrix(self, q: Any) -> np.ndarray:
         """Joint-space inertia ``B(q)`` (..., n, n), symmetric positive definite."""
-        return mass_matrix(self.chain.table(self._state(q=q)["q"]), self.chain.joints, self._pi, self.chain.parents)
+        return mass_matrix(self.tree.table(self._state(q=q)["q"]), self.tree.joints, self._pi, self.tree.parents)
 
     def coriolis(self, q: Any, qd: Any) -> np.ndarray:
         """Christoffel ``C(q, q̇)`` (..., n, n): ``C q̇`` is the velocity term, ``Ḃ − 2C`` is skew."""
         s = self._state(q=q, qd=qd)
-        C = coriolis(self.chain.table(s["q"]), self.chain.joints, s["qd"], self._pi, self.chain.parents)
+        C = coriolis(self.tree.table(s["q"]), self.tree.joints, s["qd"], self._pi, self.tree.parents)
         return finite_result("TreeModel.coriolis", C, **s)
 
     def forward_dynamics(self, q: Any, qd: Any, tau: Any) -> np.ndarray:
         """Joint accelerations ``q̈ = B⁻¹(τ − C q̇ − g)`` (..., n)."""
         s = self._state(q=q, qd=qd, tau=tau)
-        qdd = forward_dynamics(self.chain.table(s["q"]), self.chain.joints, s["qd"], s["tau"],
-                               self._pi, self.g0, self.chain.parents)
+        qdd = forward_dynamics(self.tree.table(s["q"]), self.tree.joints, s["qd"], s["tau"],
+                               self._pi, self.g0, self.tree.parents)
         return finite_result("TreeModel.forward_dynamics", qdd, **s)
 
     def potential_energy(self, q: Any) -> np.ndarray:
         """``U(q) = −Σ m_i g0ᵀ p_Ci`` [J] (..., ), zero when every CoM is at the base origin."""
-        frames = self.chain.frames(self._state(q=q)["q"])
+        frames = self.tree.frames(self._state(q=q)["q"])
         m, h = self._pi[:, 0], self._pi[:, 1:4]
         mpc = (frames[..., 1:, :3, :3] @ h[..., None])[..., 0] + m[:, None] * frames[..., 1:, :3, 3]
         with np.errstate(all="ignore"):
@@ -202,11 +207,11 @@ class TreeModel:
     def regressor(self, q: Any, qd: Any, qdd: Any) -> np.ndarray:
         """The regressor ``Y`` (..., n, 10 n): ``rnea(q, qd, qdd) = Y @ parameters.ravel()``."""
         s = self._state(q=q, qd=qd, qdd=qdd)
-        Y = regressor(self.chain.table(s["q"]), self.chain.joints, s["qd"], s["qdd"], self.g0, self.chain.parents)
+        Y = regressor(self.tree.table(s["q"]), self.tree.joints, s["qd"], s["qdd"], self.g0, self.tree.parents)
         return finite_result("TreeModel.regressor", Y, **s)
 
     def with_links(self, links: Sequence[LinkInertial]) -> "TreeModel":
-        return TreeModel(self.chain, tuple(links), self.g0)
+        return TreeModel(self.tree, tuple(links), self.g0)
 
 
-ChainModel = TreeModel   # the name the serial-chain code and its tests use
+

@@ -232,3 +232,54 @@ def identified_defaults() -> tuple[tuple[LinkInertial, ...], dict[str, np.ndarra
         _IDENTIFIED.update(links=links, actuation=terms, provenance=data.get("provenance", {}),
                            names=tuple(data["links"]))
     return _IDENTIFIED["links"], {k: v.copy() for k, v in _IDENTIFIED["actuation"].items()}, _IDENTIFIED["provenance"]
+
+
+def load_parameter_set(arm: Any, name: str) -> tuple[tuple[LinkInertial, ...], dict[str, np.ndarray] | None]:
+    """The named parameter set ``name`` of ``arm`` (a :class:`dvrk_model.arm.Arm`), or a parameter-set file.
+
+    ``name`` is one of ``arm.parameter_sets`` (a resource file relative to ``dvrk_model/data/arms/``)
+    or the path of a file. A ``.toml`` file holds ``[links.BODY]`` tables (``mass`` kg, ``com`` m,
+    ``inertia`` kg·m² about the com, in the body's DH frame) and optionally ``[actuation.JOINT]``
+    tables (one number per actuation term); a ``.json`` file is :data:`DEFAULT_LINKS_FILE`'s format
+    (``body_sets.KEY`` lists). Returns ``(links, actuation)``: one :class:`LinkInertial` per body of
+    the set, in the file's order, and ``{term: (n,) array}`` or None when the file has no actuation.
+    """
+    from pathlib import Path
+
+    if name in arm.parameter_sets:
+        entry = arm.parameter_sets[name]
+        import posixpath
+
+        node = resources.files("dvrk_model")
+        for part in posixpath.normpath(posixpath.join("data", "arms", entry.file)).split("/"):
+            node = node.joinpath(part)
+        text, key, where = node.read_text(encoding="utf-8"), entry.key, f"{arm.name} parameter set {name!r}"
+        suffix = entry.file.rsplit(".", 1)[-1]
+    else:
+        path = Path(str(name))
+        if not path.suffix or not path.exists():
+            known = ", ".join(map(repr, arm.parameter_sets))
+            raise ValueError(f"parameters must be one of the {arm.name!r} arm's parameter sets ({known}) or a "
+                             f"parameter-set file; got {name!r}")
+        text, key, where, suffix = path.read_text(encoding="utf-8"), None, str(path), path.suffix[1:]
+    if suffix == "json":
+        data = json.loads(text)
+        entries = data["body_sets"][key or arm.name]
+        keys = ("name", "mass", "com", "inertia")
+        return tuple(LinkInertial.from_dict({k: d[k] for k in keys}, f"{where}: links[{i}]")
+                     for i, d in enumerate(entries)), None
+    try:
+        import tomllib
+    except ModuleNotFoundError:                      # Python 3.10
+        import tomli as tomllib
+    data = tomllib.loads(text)
+    if "links" not in data:
+        raise ValueError(f"{where}: a parameter set needs [links.BODY] tables")
+    links = tuple(LinkInertial(d["mass"], d["com"], d["inertia"], body) for body, d in data["links"].items())
+    act = data.get("actuation")
+    if not act:
+        return links, None
+    from .actuation import ACTUATION_TERMS
+
+    joints = [j for j in arm.joint_names if j in act] or list(act)
+    return links, {t: np.array([float(act[j].get(t, 0.0)) for j in joints]) for t in ACTUATION_TERMS}

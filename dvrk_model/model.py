@@ -1,4 +1,9 @@
-"""The one definition of the arm: its bodies, their DH rows, parents and joint couplings.
+"""The PSM's bodies for the package's two shipped PSM arm descriptions, and the Classic's named constants.
+
+The arm itself is data: ``dvrk_model/data/arms/classic.toml`` and ``notes.toml``, read by
+:mod:`dvrk_model.arm`; this module keeps the names the rest of the package and its users
+knew (:func:`psm_bodies`, :data:`ACTUATED`, :data:`PITCH_AXIS_OFFSET`, …), all read from
+that data.
 
 Source: SPEC.md §2–§5 (the notes' chain), §12 (the tree of the real mechanism),
 ``ref/dvrk-psm.md`` §1–§3 (where the real bodies are). Every layer — the numeric
@@ -52,117 +57,41 @@ rows are then SymPy expressions with exact π.
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
-from typing import Any, Literal, Sequence
+from typing import Any
 
-import numpy as np
+from .arm import Body, coupling_matrix, load_arm, offsets
 
 __all__ = ["Body", "psm_bodies", "coupling_matrix", "offsets", "BODY_SETS", "ACTUATED", "N_ACTUATED",
            "UNITS", "EFFORT_UNITS", "N_CHAIN", "TOOL_BODY", "PITCH_AXIS_OFFSET", "STAGE_RANGE"]
 
+_CLASSIC = load_arm("classic")
 #: The actuated joints, in q̄ order (the dVRK's names).
-ACTUATED: tuple[str, ...] = ("yaw", "pitch", "insertion")
+ACTUATED: tuple[str, ...] = _CLASSIC.joint_names
 N_ACTUATED = len(ACTUATED)
-UNITS = ("rad", "rad", "m")
-EFFORT_UNITS = ("N·m", "N·m", "N")
-#: The notes' chain is the first N_CHAIN bodies; the tool tip is the frame of body TOOL_BODY.
-N_CHAIN = 5
-TOOL_BODY = N_CHAIN - 1
+UNITS = _CLASSIC.units
+EFFORT_UNITS = _CLASSIC.effort_units
+#: The notes' chain is the first N_CHAIN bodies; the tool tip is the frame of body TOOL_BODY (the Classic's).
+N_CHAIN = len(load_arm("notes").body_rows)
+TOOL_BODY = _CLASSIC.tool_index()
 #: m, offset of the second parallelogram loop along the pitch axis (the 0.0295 m of the dVRK
 #: Classic URDF, ref §2, which lies along the pitch axis and is not σ).
-PITCH_AXIS_OFFSET = 0.0295
+PITCH_AXIS_OFFSET = float(_CLASSIC.constants["pitch_axis_offset"])
 #: m, travel of the insertion stage drawn in pictures (its frame is at the RCM at home).
-STAGE_RANGE = 0.1
+STAGE_RANGE = _CLASSIC.stage_range
+#: the body sets of ``PSM(bodies=...)`` → the arm names they stand for
 BODY_SETS = ("dvrk", "notes")
-
-
-@dataclass(frozen=True)
-class Body:
-    """One body of the tree: name, parent, constant DH row, joint type and joint coupling.
-
-    ``d`` [m], ``theta`` [rad], ``a`` [m], ``alpha`` [rad]: the constant parts of the
-    standard DH row from the parent's frame to this body's; the joint variable
-    ``q_k = coupling · q̄ + offset`` is added to ``theta`` (``joint="R"``) or ``d`` (``"P"``).
-    ``coupling`` has one exact number per actuated joint (:data:`ACTUATED`).
-    """
-
-    name: str
-    parent: int
-    joint: Literal["R", "P"]
-    d: Any
-    theta: Any
-    a: Any
-    alpha: Any
-    coupling: tuple[int, ...]
-    offset: Any
-    description: str = ""
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.name, str) or not self.name.isidentifier():
-            raise ValueError(f"Body.name must be an identifier; got {self.name!r}")
-        if self.joint not in ("R", "P"):
-            raise ValueError(f"Body {self.name!r}: joint must be 'R' or 'P'; got {self.joint!r}")
-        if len(tuple(self.coupling)) != N_ACTUATED:
-            raise ValueError(f"Body {self.name!r}: coupling must have {N_ACTUATED} entries (one per "
-                             f"actuated joint {ACTUATED}); got {self.coupling!r}")
-        object.__setattr__(self, "coupling", tuple(self.coupling))
-
-
-def _math(g: Any) -> tuple[Any, Any, Any]:
-    """``(cos, sin, π)`` for the geometry's numbers: SymPy's if any is symbolic, else math's."""
-    vals = (g.b, g.e, g.sigma, g.gamma)
-    if any(type(v).__module__.startswith("sympy") for v in vals):
-        import sympy  # lazy: symbolic use only
-
-        return sympy.cos, sympy.sin, sympy.pi
-    return math.cos, math.sin, math.pi
+_ARM_OF = {"dvrk": "classic", "notes": "notes"}
 
 
 def psm_bodies(geometry: Any, which: str = "dvrk") -> tuple[Body, ...]:
-    """The bodies of the arm for ``geometry`` (an object with ``b, e, sigma, gamma``).
+    """The bodies of the arm for ``geometry`` (an object with ``b, e, sigma, gamma``; SymPy symbols allowed).
 
-    ``which`` is ``"dvrk"`` (the real mechanism, default) or ``"notes"`` (the five links of
-    SPEC §3–§5). The first five bodies are the notes' chain in both, with SPEC §4's
-    constraints and §5's offsets as couplings: ``q = A q̄ + c``,
-    ``c = (π, π + γ, σ − γ − π/2, −σ, b cos γ)``.
+    ``which`` is ``"dvrk"`` (the Classic's real mechanism, default: ``arm="classic"``) or
+    ``"notes"`` (the five links of SPEC §3–§5: ``arm="notes"``). The first five bodies are the
+    notes' chain in both, with SPEC §4's constraints and §5's offsets as couplings:
+    ``q = A q̄ + c``, ``c = (π, π + γ, σ − γ − π/2, −σ, b cos γ)``.
     """
     if which not in BODY_SETS:
         raise ValueError(f"bodies must be one of {', '.join(map(repr, BODY_SETS))} or a sequence of Body; "
                          f"got {which!r}")
-    b, e, s, g = geometry.b, geometry.e, geometry.sigma, geometry.gamma
-    cos, sin, pi = _math(geometry)
-    notes = (
-        Body("yaw_link", -1, "R", -e * cos(s), 0, e * sin(s), pi / 2, (1, 0, 0), pi,
-             "outer yaw link: back pivot P1 to the RCM P0"),
-        Body("pitch_back", 0, "R", 0, 0, b, 0, (0, 1, 0), pi + g,
-             "parallelogram back link P1 → P2 (outer pitch)"),
-        Body("pitch_bottom", 1, "R", 0, 0, e, 0, (0, -1, 0), s - g - pi / 2,
-             "parallelogram long link P2 → P3 (θ3 = −θ2 + σ + π/2)"),
-        Body("pitch_end", 2, "R", 0, 0, b * sin(g), pi / 2, (0, 1, 0), -s,
-             "tool holder P3 → P4 (θ4 = θ2 − σ − γ − π); z_4 is the tool axis"),
-        Body("insertion", 3, "P", 0, 0, 0, 0, (0, 0, 1), b * cos(g),
-             "tool carriage and shaft; its frame is the tool tip (d5 = q̄3 + b cos γ)"),
-    )
-    if which == "notes":
-        return notes
-    extra = (
-        Body("pitch_top", 1, "R", PITCH_AXIS_OFFSET, 0, e, 0, (0, -1, 0), s - g - pi / 2,
-             "second long link of the double parallelogram, parallel to pitch_bottom, "
-             "offset along the pitch axis: translates"),
-        Body("pitch_front", 5, "R", 0, 0, b, 0, (0, 1, 0), pi / 2 + g - s + pi,
-             "front side of the second loop, from P3 towards the RCM: rotates with pitch"),
-        Body("insertion_stage", 3, "P", 0, 0, 0, 0, (0, 0, -1), b * cos(g),
-             "insertion stage moving opposite to the tool along z_4 (WPI's L31); at the RCM at home"),
-    )
-    return notes + extra
-
-
-def coupling_matrix(bodies: Sequence[Body]) -> np.ndarray:
-    """The n×3 matrix A of ``q = A q̄ + c`` (floats)."""
-    return np.array([b.coupling for b in bodies], dtype=float).reshape(len(bodies), N_ACTUATED)
-
-
-def offsets(bodies: Sequence[Body]) -> np.ndarray:
-    """The n-vector c of ``q = A q̄ + c`` (floats)."""
-    return np.array([float(b.offset) for b in bodies])
+    return load_arm(_ARM_OF[which]).bodies(geometry)

@@ -385,7 +385,7 @@ def _check_visit_order(layout: JointLayout) -> None:
 
 def link_offsets(arm: PSM) -> np.ndarray:
     """``N_k = Trans_x(a_k) Rot_x(α_k)`` (n, 4, 4): body k's DH frame in its URDF link frame ``L_k``."""
-    rows = arm.full.chain.rows
+    rows = arm.tree_model.tree.rows
     n = len(rows)
     return dh_transforms(np.column_stack([np.zeros(n), np.zeros(n), [r.a for r in rows], [r.alpha for r in rows]]))
 
@@ -393,7 +393,7 @@ def link_offsets(arm: PSM) -> np.ndarray:
 def _joint_origins(arm: PSM, layout: JointLayout) -> tuple[np.ndarray, np.ndarray]:
     """Body k's joint origin (n, 4, 4), from its parent link's frame to ``L_k`` at URDF zero, and the d (n,) in it."""
     N = link_offsets(arm)
-    rows = arm.full.chain.rows
+    rows = arm.tree_model.tree.rows
     out, ds = [], []
     for k, (b, j) in enumerate(zip(arm.bodies, layout.joints)):
         r = rows[k]
@@ -406,7 +406,7 @@ def _joint_origins(arm: PSM, layout: JointLayout) -> tuple[np.ndarray, np.ndarra
 def link_parameters(arm: PSM) -> np.ndarray:
     """Each body's standard parameters (n, 10) in its URDF link frame ``L_k`` (SPEC §13 order, about L_k's origin)."""
     N = link_offsets(arm)
-    return np.array([parameters_in_frame(pi, Nk) for pi, Nk in zip(arm.full.parameters, N)])
+    return np.array([parameters_in_frame(pi, Nk) for pi, Nk in zip(arm.tree_model.parameters, N)])
 
 
 # ---- writing --------------------------------------------------------------------------------

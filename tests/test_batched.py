@@ -71,7 +71,7 @@ def _make(path: str, **kw) -> PSM:
             arm = PSM(**kw, backend="generated")
     else:
         arm = PSM(**kw, backend="generated")
-    assert arm.backend == ("compiled" if path == "compiled" else "generated") and arm._ev.compiled == (path == "compiled")
+    assert arm.backend == ("compiled" if path == "compiled" else "generated") and arm._evaluator.compiled == (path == "compiled")
     return arm
 
 
@@ -182,9 +182,9 @@ def test_mismatched_batch_shapes_name_the_arguments(path):
 
 def test_backend_choice():
     assert PSM(backend="newton-euler").backend == "newton-euler"
-    assert PSM().backend == (("compiled" if PSM(backend="generated")._ev.compiled else "generated")
+    assert PSM().backend == (("compiled" if PSM(backend="generated")._evaluator.compiled else "generated")
                              if backends.generated_available() else "newton-euler")
-    assert PSM()._ev.compiled == (EXT is not None)
+    assert PSM()._evaluator.compiled == (EXT is not None)
     with pytest.raises(ValueError, match=r"backend must be one of 'auto', 'compiled', 'generated', 'newton-euler'; got 'fast'"):
         PSM(backend="fast")
 

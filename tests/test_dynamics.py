@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from _helpers import EXACT, FD, FD_STEP, assert_close, random_arms, random_links
 
-from dvrk_model import PSM, ChainModel
+from dvrk_model import PSM, TreeModel
 
 SEED = 3
 N = 40
@@ -91,7 +91,7 @@ def _tree_jacobian(frames, tree, k):
 def test_tree_mass_matrix_from_jacobians(backend):
     rng = np.random.default_rng(SEED)
     for arm in _arms(rng, 6, backend):
-        tree = arm.full
+        tree = arm.tree_model
         for qb in _state(rng, 8)[0]:
             q = arm.joint_map(qb)
             F = tree.chain.frames(q)
@@ -126,7 +126,7 @@ def test_mass_matrix_symmetric_positive_definite(backend):
         B = arm.mass_matrix(_state(rng)[0])
         assert_close(B, np.swapaxes(B, -1, -2), atol=EXACT, what="B̄ symmetry")
         assert np.all(np.linalg.eigvalsh(B) > 0), "B̄ not positive definite"
-        Bf = arm.full.mass_matrix(arm.joint_map(_state(rng)[0]))
+        Bf = arm.tree_model.mass_matrix(arm.joint_map(_state(rng)[0]))
         assert np.all(np.linalg.eigvalsh(Bf) > -1e-12), "B (tree joints) not positive semidefinite"
 
 
@@ -139,9 +139,9 @@ def test_gravity_is_gradient_of_potential(backend):
                          for e in np.eye(3)], axis=-1)
         assert_close(arm.gravity(qb), g_fd, atol=FD, what="ḡ vs ∂U/∂q̄")
         q = arm.joint_map(qb)
-        U = arm.full.potential_energy
+        U = arm.tree_model.potential_energy
         g_fd5 = np.stack([(U(q + h * e) - U(q - h * e)) / (2 * h) for e in np.eye(arm.n)], axis=-1)
-        assert_close(arm.full.gravity(q), g_fd5, atol=FD, what="g vs ∂U/∂q (tree joints)")
+        assert_close(arm.tree_model.gravity(q), g_fd5, atol=FD, what="g vs ∂U/∂q (tree joints)")
 
 
 def test_coriolis_times_qd_is_velocity_term(backend):
@@ -164,8 +164,8 @@ def test_bdot_minus_2c_is_skew(backend):
         N_ = Bdot - 2 * arm.coriolis(qb, qbd)
         assert_close(N_, -np.swapaxes(N_, -1, -2), atol=FD, what="Ḃ̄ − 2C̄ skew")
         q, qd = arm.joint_map(qb), qbd @ arm.A.T
-        Bdot5 = (arm.full.mass_matrix(q + h * qd) - arm.full.mass_matrix(q - h * qd)) / (2 * h)
-        N5 = Bdot5 - 2 * arm.full.coriolis(q, qd)
+        Bdot5 = (arm.tree_model.mass_matrix(q + h * qd) - arm.tree_model.mass_matrix(q - h * qd)) / (2 * h)
+        N5 = Bdot5 - 2 * arm.tree_model.coriolis(q, qd)
         assert_close(N5, -np.swapaxes(N5, -1, -2), atol=FD, what="Ḃ − 2C skew (tree joints)")
 
 
@@ -220,7 +220,7 @@ def test_reduced_dynamics_is_projection(backend):
         A = arm.A
         qb, qbd, qbdd = _state(rng)
         q, qd, qdd = arm.joint_map(qb), qbd @ A.T, qbdd @ A.T
-        f = arm.full
+        f = arm.tree_model
         assert_close(arm.rnea(qb, qbd, qbdd), f.rnea(q, qd, qdd) @ A, atol=EXACT, what="τ̄")
         assert_close(arm.mass_matrix(qb), A.T @ f.mass_matrix(q) @ A, atol=EXACT, what="B̄")
         assert_close(arm.coriolis(qb, qbd), A.T @ f.coriolis(q, qd) @ A, atol=EXACT, what="C̄")
@@ -246,7 +246,7 @@ def test_constructor_parameters():
     with pytest.raises(ValueError, match=r"g0 must be finite"):
         PSM(g0=[0, np.nan, 0])
     with pytest.raises(ValueError, match=r"links must be 8 LinkInertial objects"):
-        ChainModel(PSM().full.chain, links[:3])
+        TreeModel(PSM().tree_model.tree, links[:3])
 
 
 @pytest.mark.parametrize("args, match", [
@@ -279,7 +279,7 @@ def test_batches_equal_single_states(backend):
 def test_chain_forward_dynamics_broadcasts_tau_over_one_configuration():
     """One configuration, many torques (and the reverse): same as state by state; and FD(ID) = q̈."""
     rng = np.random.default_rng(SEED + 12)
-    f = random_arms(rng, 1)[2].full
+    f = random_arms(rng, 1)[2].tree_model
     n = f.n
     q, qd, tau = rng.uniform(-1, 1, n), rng.uniform(-1, 1, n), rng.normal(size=(4, n))
     assert_close(f.forward_dynamics(q, qd, tau), np.array([f.forward_dynamics(q, qd, t) for t in tau]),
@@ -293,7 +293,7 @@ def test_chain_forward_dynamics_broadcasts_tau_over_one_configuration():
     lambda arm: arm.rnea([0, 0, 0], [1e200, 0, 0], [0, 0, 0]),
     lambda arm: arm.velocity_term(np.zeros((2, 3)), [0, 1e200, 0]),
     lambda arm: arm.forward_dynamics([0, 0, 0], [1e200, 0, 0], [0, 0, 0]),
-    lambda arm: arm.full.rnea(np.zeros(arm.n), [1e200] + [0] * (arm.n - 1), np.zeros(arm.n)),
+    lambda arm: arm.tree_model.rnea(np.zeros(arm.n), [1e200] + [0] * (arm.n - 1), np.zeros(arm.n)),
     lambda arm: arm.regressor([0, 0, 0], [1e200, 0, 0], [0, 0, 0]),
     lambda arm: arm.actuator_forces([0, 0, 0], [1e200, 0, 0], [0, 0, 0]),
     lambda arm: arm.kinetic_energy([0, 0, 0.1], [1e200, 0, 0]),

@@ -28,19 +28,19 @@ from __future__ import annotations
 import numpy as np
 from _helpers import EXACT, assert_close
 
-from dvrk_model import Chain, ChainModel, DHRow, LinkInertial
+from dvrk_model import Chain, TreeModel, DHRow, LinkInertial
 from dvrk_model.newton_euler import rnea
 
 SEED = 7
 J1, J2, J3, M1, M2, M3, L2, G = 0.03, 0.02, 0.001, 1.5, 0.8, 0.4, 0.12, 9.81
 
 
-def _polar() -> ChainModel:
+def _polar() -> TreeModel:
     chain = Chain((DHRow(0, 0, 0, np.pi / 2, "R"), DHRow(0, 0, 0, np.pi / 2, "R"), DHRow(0, 0, 0, 0, "P")))
     links = (LinkInertial(M1, [0, 0, 0], J1 * np.eye(3)),
              LinkInertial(M2, [0, 0, L2], J2 * np.eye(3)),
              LinkInertial(M3, [0, 0, 0], J3 * np.eye(3)))
-    return ChainModel(chain, links, g0=[0, 0, -G])
+    return TreeModel(chain, links, g0=[0, 0, -G])
 
 
 def _lagrange(q, qd, qdd):
@@ -88,7 +88,7 @@ def test_single_pendulum_textbook():
     τ = (m l²/3) θ̈ + m g (l/2) cos θ (uniform rod, inertia m l²/12 about its centre)."""
     m, l, g = 2.0, 0.5, 9.81
     rod = LinkInertial(m, [-l / 2, 0, 0], np.diag([1e-9 + m * 1e-6, m * l**2 / 12, m * l**2 / 12]))
-    arm = ChainModel(Chain((DHRow(0, 0, l, 0),)), (rod,), g0=[0, -g, 0])
+    arm = TreeModel(Chain((DHRow(0, 0, l, 0),)), (rod,), g0=[0, -g, 0])
     rng = np.random.default_rng(SEED + 2)
     th, thd, thdd = rng.uniform(-3, 3, (3, 100, 1))
     expected = (m * l**2 / 3) * thdd + m * g * (l / 2) * np.cos(th)

@@ -136,7 +136,7 @@ def test_a_body_given_by_its_standard_parameters(tmp_path):
     path = tmp_path / "arm.toml"
     path.write_text(f"[links.{body}]\nparameters = {json.dumps(pi.tolist())}\n", encoding="utf-8")
     back = load_params(path)
-    np.testing.assert_allclose(back.full.parameters[k], pi, rtol=STANDARD_FORM, atol=0)
+    np.testing.assert_allclose(back.tree_model.parameters[k], pi, rtol=STANDARD_FORM, atol=0)
     link = back.links[k]
     np.testing.assert_allclose(link.com, arm.links[k].com, rtol=1e-14, atol=1e-16)
     np.testing.assert_allclose(link.inertia, arm.links[k].inertia, rtol=1e-12, atol=1e-16)

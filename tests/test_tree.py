@@ -42,7 +42,7 @@ def test_regressor_columns_are_newton_euler_of_unit_parameters():
     rng = np.random.default_rng(SEED + 1)
     for arm in random_arms(rng, 3):
         qb, qbd, qbdd = _states(rng, 4)
-        tree = arm.full.chain
+        tree = arm.tree_model.tree
         tab, qd, qdd = tree.table(arm.joint_map(qb)), qbd @ arm.A.T, qbdd @ arm.A.T
         Y = arm.regressor(qb, qbd, qbdd)
         for col in range(10 * arm.n):
