@@ -119,11 +119,11 @@ class Readings:
     """
 
     def __init__(self, arm: Any, urdf_xml: str | None = None, layout: Any = None, names: str = "dvrk") -> None:
-        from . import dvrk, urdf
+        from . import urdf
 
         self.arm = arm
         self.layout = urdf.joint_layout(arm, names) if layout is None else layout
-        self.X = np.asarray(dvrk.X, dtype=float)
+        self.X = np.asarray(arm.arm.controller.base_rotation, dtype=float)
         xml = urdf.urdf_string(arm, names=names) if urdf_xml is None else urdf_xml
         self.mimic, self.tree = build_models(xml, self.X @ arm.g0)
         self.mimic_data, self.tree_data = self.mimic.createData(), self.tree.createData()

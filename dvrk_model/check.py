@@ -64,11 +64,13 @@ import numpy as np
 from ._cli import OneLineParser, nonneg_int
 from ._validate import quote
 from ._report import CheckRow, all_passed, format_table, rows_to_json
-from .model import BODY_SETS, N_ACTUATED, TOOL_BODY
+from .arm import Geometry
+from .model import BODY_SETS
 from .psm import PSM, Actuation
 from .urdf import (
     BASE_LINK,
     DEFAULT_VELOCITY,
+    default_velocity,
     FRAME0_LINK,
     LIMIT_DECIMALS,
     NAME_SETS,
@@ -130,7 +132,8 @@ def sample_states(arm: PSM, samples: int = DEFAULT_SAMPLES, seed: int = 0) -> St
         raise ValueError(f"samples must be an integer >= 0; got {samples!r}")
     rng = np.random.default_rng(seed)
     lo, hi = arm.limits.lower, arm.limits.upper
-    v, a = np.asarray(VELOCITY_SCALE), np.asarray(ACCEL_SCALE)
+    N_ACTUATED = len(lo)
+    v, a = _scales(arm, VELOCITY_SCALE), _scales(arm, ACCEL_SCALE)
     z = np.zeros((1, N_ACTUATED))
     q = np.vstack([z, rng.uniform(lo, hi, (samples, N_ACTUATED))])
     qd = np.vstack([z, rng.uniform(-v, v, (samples, N_ACTUATED))])
@@ -198,8 +201,10 @@ def inspect_urdf(text: str, arm: PSM | None = None) -> str:
     if extra:
         raise fail(f"joint {extra[0]!r} is none of the arm's {arm.n} bodies ({arm.body_set} bodies: "
                    f"{', '.join(b.name for b in arm.bodies)})")
-    tool, holder = arm.bodies[TOOL_BODY].name, arm.bodies[arm.bodies[TOOL_BODY].parent].name
-    for frame, parent in ((FRAME0_LINK, BASE_LINK), (TOOL_TIP, tool), (RCM_FRAME, holder)):
+    frames = [(FRAME0_LINK, BASE_LINK), (TOOL_TIP, arm.bodies[arm.tool_index].name)]
+    if arm.rcm_index is not None:
+        frames.append((RCM_FRAME, arm.bodies[arm.rcm_index].name))
+    for frame, parent in frames:
         fixed = [j for j in joints.values() if j.get("type") == "fixed" and link_of(j, "child") == frame]
         if not fixed or link_of(fixed[0], "parent") != parent:
             raise fail(f"no fixed frame {frame!r} on {parent!r}")
@@ -220,19 +225,31 @@ def _err(a: Any, b: Any) -> np.ndarray:
 
 def spec_rows(arm: PSM, states: States) -> list[CheckRow]:
     """Identities of SPEC §4–§6 on the model's own kinematics (no URDF involved)."""
+    if arm.rcm_index is None or arm.arm.polar is None:     # the identities of an arm with an RCM and a polar form
+        return []
     g = arm.geometry
-    F = arm.frames(states.qbar)                       # (n, 6, 4, 4)
-    p4, z4, p5 = F[:, TOOL_BODY, :3, 3], F[:, TOOL_BODY, :3, 2], F[:, TOOL_BODY + 1, :3, 3]
-    d5 = arm.joint_map(states.qbar)[:, TOOL_BODY]
-    home = arm.fk(np.zeros(N_ACTUATED))
-    return [
-        _row("SPEC §4: RCM p4 + b cosγ z4 = 0", _err(p4 + g.b * np.cos(g.gamma) * z4, 0 * p4), TOL_KINEMATICS),
-        _row("SPEC §4: p5 = p4 + d5 z4", _err(p5, p4 + d5[:, None] * z4), TOL_KINEMATICS),
+    F = arm.body_frames(states.qbar)                  # (n, bodies + 1, 4, 4)
+    tool, holder = arm.tool_index, arm.rcm_index
+    p4, z4, p5 = F[:, holder + 1, :3, 3], F[:, holder + 1, :3, 2], F[:, tool + 1, :3, 3]
+    d5 = arm.joint_map(states.qbar)[:, tool]
+    home = arm.fk(np.zeros(len(arm.joint_names)))
+    distance = g.b * np.cos(g.gamma) if isinstance(g, Geometry) else arm.arm.rcm_distance(g)
+    rows = [_row("SPEC §4: RCM p4 + b cosγ z4 = 0", _err(p4 + distance * z4, 0 * p4), TOL_KINEMATICS)]
+    if arm.bodies[tool].parent == holder and arm.bodies[tool].joint == "P":
+        rows.append(_row("SPEC §4: p5 = p4 + d5 z4", _err(p5, p4 + d5[:, None] * z4), TOL_KINEMATICS))
+    return rows + [
         _row("SPEC §6: full DH T05 = polar DH T03", _err(arm.fk(states.qbar), arm.polar_fk(states.qbar)),
              TOL_KINEMATICS),
         _row("SPEC §5: home tip at RCM, z5 = -x0", [np.abs(home[:3, 3]).max(),
                                                      np.abs(home[:3, 2] - (-1, 0, 0)).max()], TOL_KINEMATICS),
     ]
+
+
+def _scales(arm: PSM, scale: Any) -> np.ndarray:
+    """The per-joint sampling scale: the Classic's (rad, rad, m) entries by each joint's unit."""
+    if len(arm.joint_names) == len(scale):
+        return np.asarray(scale, dtype=float)
+    return np.array([scale[2] if u == "m" else scale[0] for u in arm.arm.units], dtype=float)
 
 
 def _progress(it: Iterable[Any], show: bool, desc: str) -> Iterable[Any]:
@@ -249,7 +266,7 @@ def _friction(act: Actuation, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
     """Rotor inertia and joint friction (..., 3), written out here from SPEC §13 (not psm's code):
     ``I_a q̄̈ + f_c sign(q̄̇) + f_v q̄̇ + f_o`` with sign(0) = 0."""
     out = np.empty(np.broadcast_shapes(np.shape(qd), np.shape(qdd)))
-    for j in range(N_ACTUATED):
+    for j in range(len(act.coulomb)):
         v, a = qd[..., j], qdd[..., j]
         coulomb = np.where(v > 0, act.coulomb[j], np.where(v < 0, -act.coulomb[j], 0.0))
         out[..., j] = act.armature[j] * a + coulomb + act.viscous[j] * v + act.offset[j]
@@ -284,7 +301,10 @@ def pinocchio_rows(arm: PSM, urdf_xml: str, states: States, progress: bool = Fal
         raise UrdfError(str(exc)) from None
     regressor = pin.computeJointTorqueRegressor if regressor is None else regressor
     m3, d3, mt, dt = r.mimic, r.mimic_data, r.tree, r.tree_data
-    tip3, rcm3, tipt = _pin.frame_id(m3, TOOL_TIP), _pin.frame_id(m3, RCM_FRAME), _pin.frame_id(mt, TOOL_TIP)
+    has_rcm = arm.rcm_index is not None
+    tip3, tipt = _pin.frame_id(m3, TOOL_TIP), _pin.frame_id(mt, TOOL_TIP)
+    rcm3 = _pin.frame_id(m3, RCM_FRAME) if has_rcm else None
+    velocity = default_velocity(arm)
     links3 = [_pin.body_frame_id(m3, b.name) for b in arm.bodies]
     A, act = arm.A, arm.actuation
     moving = list(r.moving)
@@ -300,7 +320,7 @@ def pinocchio_rows(arm: PSM, urdf_xml: str, states: States, progress: bool = Fal
     Bt_ref = arm.tree_model.mass_matrix(qt)[:, moving][:, :, moving]
     Y_ref = arm.regressor(q, qd, qdd)[..., :10 * arm.n]
     # forward dynamics: the model's accelerations for a torque the model did not produce
-    tau_in = tau_ref + np.linspace(-1.0, 1.0, N_ACTUATED)
+    tau_in = tau_ref + np.linspace(-1.0, 1.0, len(arm.joint_names))
     fd_ref = arm.forward_dynamics(q, qd, tau_in)
     Ia = np.diag(act.armature)
     fric = _friction(act, qd, np.zeros_like(qd))
@@ -320,7 +340,7 @@ def pinocchio_rows(arm: PSM, urdf_xml: str, states: States, progress: bool = Fal
     for s in _progress(range(n), progress, "pinocchio"):
         u, v, a = r.mimic_q(q[s]), r.mimic_v(qd[s]), r.mimic_v(qdd[s])
         out["tip"][s] = np.abs(r.pose_frame0(_pin.frame_pose(m3, d3, u, tip3)) - T_ref[s]).max()
-        out["rcm"][s] = np.abs(d3.oMf[rcm3].translation).max()
+        out["rcm"][s] = np.abs(d3.oMf[rcm3].translation).max() if has_rcm else 0.0
         out["links"][s] = max(np.abs(r.pose_frame0(d3.oMf[f].homogeneous) - L_ref[s, k]).max()
                               for k, f in enumerate(links3))
         out["jac"][s] = np.abs(r.jacobian_qbar(_pin.frame_jacobian(m3, d3, u, tip3)) - J_ref[s]).max()
@@ -356,7 +376,7 @@ def pinocchio_rows(arm: PSM, urdf_xml: str, states: States, progress: bool = Fal
     im = r.idx_mimic
     lim_err = max(np.abs(m3.lowerPositionLimit[im] - lo_u).max(), np.abs(m3.upperPositionLimit[im] - hi_u).max())
     eff_err = np.abs(m3.effortLimit[im] - arm.limits.effort).max()
-    vel_err = np.abs(m3.velocityLimit[im] - np.asarray(DEFAULT_VELOCITY)).max()
+    vel_err = np.abs(m3.velocityLimit[im] - np.asarray(velocity)).max()
     # every joint of the tree reading (coupled ones too): multiplier × its driver's range, |multiplier| ×
     # its velocity and effort limits (URDF mimic offsets are 0)
     tree_err = 0.0
@@ -366,14 +386,15 @@ def pinocchio_rows(arm: PSM, urdf_xml: str, states: States, progress: bool = Fal
         lo, hi = sorted((mult * lo_u[j], mult * hi_u[j]))
         iv = mt.joints[mt.getJointId(lay.joints[k].name)].idx_v
         tree_err = max(tree_err, abs(mt.lowerPositionLimit[it] - lo), abs(mt.upperPositionLimit[it] - hi),
-                       abs(mt.velocityLimit[iv] - abs(mult) * DEFAULT_VELOCITY[j]),
+                       abs(mt.velocityLimit[iv] - abs(mult) * velocity[j]),
                        abs(mt.effortLimit[iv] - abs(mult) * arm.limits.effort[j]))
     dyn_err = max(np.abs(m3.damping[im] - act.viscous).max(), np.abs(m3.friction[im] - act.coulomb).max())
     par_err = np.abs(pin_par - M_par @ arm.tree_model.parameters.ravel()).max()
     K, D = TOL_KINEMATICS, TOL_DYNAMICS
+    rcm_row = [_row("pin mimic: rcm frame at base origin", out["rcm"], K)] if has_rcm else []
     return [
         _row("pin mimic: tool_tip pose = PSM.fk", out["tip"], K),
-        _row("pin mimic: rcm frame at base origin", out["rcm"], K),
+        *rcm_row,
         _row("pin mimic: link frames = DH frames", out["links"], K),
         _row("pin mimic: tool_tip Jacobian = PSM.jacobian", out["jac"], K),
         _row("pin mimic: rnea = PSM.rnea", out["rnea"], D),
@@ -400,9 +421,11 @@ def pinocchio_rows(arm: PSM, urdf_xml: str, states: States, progress: bool = Fal
 
 
 def _with_actuation(arm: PSM, actuation: Actuation) -> PSM:
-    bodies = arm.bodies if arm.body_set == "custom" else arm.body_set
-    return PSM(arm.geometry, arm.links, arm.g0, arm.limits, bodies=bodies, actuation=actuation,
-               backend="newton-euler")
+    bodies = arm.bodies if arm.body_set == "custom" else None
+    if actuation.n != len(arm.joint_names):
+        actuation = Actuation(**{k: np.resize(v, len(arm.joint_names)) for k, v in actuation.coefficients.items()})
+    return PSM(arm.geometry, arm.links, arm.g0, arm.limits, arm=arm.arm, bodies=bodies, actuation=actuation,
+               backend="newton-euler", tool=arm.tool, tool_length=arm.tool_length if arm.tool is None else None)
 
 
 def friction_rows(arm: PSM, states: States) -> list[CheckRow]:
@@ -440,22 +463,16 @@ def yourdfpy_rows(arm: PSM, urdf_xml: str, states: States, progress: bool = Fals
     if sorted(robot.actuated_joint_names) != sorted(layout.actuated):
         raise UrdfError(f"yourdfpy's actuated joints are {robot.actuated_joint_names}; expected {list(layout.actuated)}")
     X4 = np.eye(4)
-    X4[:3, :3] = _X()
+    X4[:3, :3] = np.asarray(arm.arm.controller.base_rotation, dtype=float)
     T_ref = X4 @ arm.fk(states.qbar)
     u = layout.to_urdf(states.qbar)
     tip, rcm = np.empty(len(states)), np.empty(len(states))
     for s in _progress(range(len(states)), progress, "yourdfpy"):
         robot.update_cfg(dict(zip(layout.actuated, u[s].tolist())))
         tip[s] = np.abs(robot.get_transform(TOOL_TIP, BASE_LINK) - T_ref[s]).max()
-        rcm[s] = np.abs(robot.get_transform(RCM_FRAME, BASE_LINK)[:3, 3]).max()
-    return [_row("yourdfpy: tool_tip pose = PSM.fk", tip, TOL_KINEMATICS),
-            _row("yourdfpy: rcm frame at base origin", rcm, TOL_KINEMATICS)]
-
-
-def _X() -> np.ndarray:
-    from . import dvrk
-
-    return np.asarray(dvrk.X, dtype=float)
+        rcm[s] = np.abs(robot.get_transform(RCM_FRAME, BASE_LINK)[:3, 3]).max() if arm.rcm_index is not None else 0
+    return [_row("yourdfpy: tool_tip pose = PSM.fk", tip, TOL_KINEMATICS)] + (
+        [_row("yourdfpy: rcm frame at base origin", rcm, TOL_KINEMATICS)] if arm.rcm_index is not None else [])
 
 
 def run_checks(arm: PSM | None = None, urdf_xml: str | None = None, samples: int = DEFAULT_SAMPLES,
@@ -532,7 +549,7 @@ def generated_rows(arm: PSM, states: States, generated: Any = None) -> list[Chec
         generated = arm.with_backend("generated")
     ne = hand_written(arm)
     q, qd, qdd = states.qbar, states.qbar_d, states.qbar_dd
-    tau = ne.actuator_forces(q, qd, qdd) + np.linspace(-1.0, 1.0, N_ACTUATED)
+    tau = ne.actuator_forces(q, qd, qdd) + np.linspace(-1.0, 1.0, len(ne.joint_names))
     calls = [("rnea", (q, qd, qdd), TOL_DYNAMICS), ("mass_matrix", (q,), TOL_DYNAMICS),
              ("coriolis", (q, qd), TOL_DYNAMICS), ("gravity", (q,), TOL_DYNAMICS),
              ("regressor", (q, qd, qdd), TOL_DYNAMICS), ("actuator_forces", (q, qd, qdd), TOL_DYNAMICS),

@@ -153,10 +153,16 @@ def _model(arm: Any) -> Any:
     return _PSMS[desc.name]
 
 
-def _length_of(arm: Any, tool: str | None, tool_length: float | None) -> float:
+def _tool_of(arm: Any, tool: str | None, tool_length: float | None) -> tuple[Arm, str | None, float | None]:
+    """The arm description and the instrument: the call's, else the PSM's (its tool, or its length)."""
     desc, psm = _resolve(arm)
     if tool is None and tool_length is None and psm is not None:
         tool, tool_length = psm.tool, psm.tool_length
+    return desc, tool, tool_length
+
+
+def _length_of(arm: Any, tool: str | None, tool_length: float | None) -> float:
+    desc, tool, tool_length = _tool_of(arm, tool, tool_length)
     return desc.tool_length(tool, tool_length=tool_length)
 
 
@@ -165,8 +171,8 @@ def _signs(arm: Any) -> np.ndarray:
 
 
 def _offset(arm: Any, tool: str | None, length: float | None) -> np.ndarray:
-    desc, _ = _resolve(arm)
-    return desc.controller_offset(tool_length=_length_of(arm, tool, length))
+    desc, tool, length = _tool_of(arm, tool, length)
+    return desc.controller_offset(tool, tool_length=length)
 
 
 # ---- tools and the affine map ----------------------------------------------------------------
@@ -285,8 +291,8 @@ def limits(tool: str | None = None, *, tool_length: float | None = None, arm: An
     effort magnitudes are unchanged. For the Classic with the Large Needle Driver the insertion
     range is [−0.0156, 0.2244] m.
     """
-    desc, _ = _resolve(arm)
-    return desc.limits(tool_length=_length_of(arm, tool, tool_length))
+    desc, tool, tool_length = _tool_of(arm, tool, tool_length)
+    return desc.limits(tool, tool_length=tool_length)
 
 
 def g0_from_dvrk(g_dvrk: Any = None, *, arm: Any = "classic") -> np.ndarray:

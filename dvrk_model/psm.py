@@ -295,6 +295,16 @@ class PSM:
         return len(self.bodies)
 
     @property
+    def tool_index(self) -> int:
+        """Index of the arm's tool body (its frame is the tool tip) in :attr:`bodies`."""
+        return self._tool_index()
+
+    @property
+    def rcm_index(self) -> int | None:
+        """Index of the body whose frame locates the RCM (:meth:`rcm`), or None if the arm declares none."""
+        return self._rcm_body
+
+    @property
     def joint_names(self) -> tuple[str, ...]:
         """The actuated joints, in q̄ order."""
         return self.arm.joint_names

@@ -25,7 +25,7 @@ tree, else ``"newton-euler"`` (a missing module is said once, by a warning).
 >>> PSM(backend="fast")
 Traceback (most recent call last):
 ...
-ValueError: backend must be one of 'auto', 'compiled', 'generated', 'newton-euler'; got 'fast'
+ValueError: backend must be one of 'auto', 'compiled', 'generated', 'newton-euler', 'pinocchio'; got 'fast'
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ REGISTRY: dict[str, str] = {
     "newton-euler": "dvrk_model.evaluators.newton_euler",
     "generated": "dvrk_model.evaluators.generated",
     "compiled": "dvrk_model.evaluators.generated",
-    # "pinocchio": "dvrk_model.evaluators.pinocchio",
+    "pinocchio": "dvrk_model.evaluators.pinocchio",
 }
 BACKENDS = ("auto",) + tuple(sorted(REGISTRY))
 
