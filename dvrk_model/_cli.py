@@ -47,6 +47,9 @@ __all__ = [
     "positive_float",
     "require",
     "run_main",
+    "add_arm_arguments",
+    "arm_from_args",
+    "checked_output",
 ]
 
 EXIT_OK = 0
@@ -290,3 +293,72 @@ def _numpy_quiet() -> Any:
     if np is None:
         import numpy as np
     return np.errstate(all="ignore")
+
+
+# ---- the arguments every command shares: --arm, --params, --tool, --tool-length, output paths -------
+def add_arm_arguments(parser: argparse.ArgumentParser, *, params: bool = True, tool: bool = True,
+                      arm: bool = True) -> None:
+    """Add the shared model arguments to ``parser``: ``--arm NAME|FILE`` (a shipped arm, default
+    ``classic``, or an arm TOML), ``--params FILE`` (a parameter file), ``--tool NAME`` (a dVRK
+    instrument of the arm's generation) and ``--tool-length METRES`` (overrides ``--tool``).
+    :func:`arm_from_args` turns them into a :class:`~dvrk_model.PSM`."""
+    if arm:
+        parser.add_argument("--arm", metavar="NAME|FILE", default=None,
+                            help="the arm: classic (default), notes, another shipped arm or an arm TOML file")
+    if params:
+        parser.add_argument("--params", metavar="FILE", default=None,
+                            help="parameter file (TOML/JSON) of the model, or a parameter-set name of the arm")
+    if tool:
+        parser.add_argument("--tool", metavar="NAME", default=None,
+                            help="dVRK instrument (default: the arm's); sets the insertion offset")
+        parser.add_argument("--tool-length", metavar="METRES", type=positive_float, default=None,
+                            help="instrument length in m (instead of --tool; admits any instrument)")
+
+
+def arm_from_args(args: argparse.Namespace, *, backend: str = "auto", bodies: str | None = None) -> Any:
+    """The :class:`~dvrk_model.PSM` that the shared arguments describe (see :func:`add_arm_arguments`).
+
+    ``--params FILE`` loads a parameter file (:func:`dvrk_model.params.load_params`); a ``--params``
+    that is not a file names one of the arm's parameter sets. ``--arm`` must agree with the file's
+    arm. Raises ``ValueError`` (one line) on any inconsistency.
+    """
+    from .psm import PSM   # the model layer, below the commands
+
+    arm_name = getattr(args, "arm", None)
+    params = getattr(args, "params", None)
+    tool, tool_length = getattr(args, "tool", None), getattr(args, "tool_length", None)
+    if params is not None and os.path.exists(params):
+        from .params import load_params
+
+        model = load_params(params)
+        if arm_name is not None and model.arm.name != _arm_name(arm_name):
+            raise ValueError(f"--arm {arm_name}: {params} describes the {model.arm.name!r} arm")
+        if tool is not None or tool_length is not None:
+            model = model._replace(tool=tool, tool_length=tool_length)
+        return model if backend == "auto" else model.with_backend(backend)
+    if params is not None and not params.replace("-", "").replace("_", "").isalnum():
+        raise ValueError(f"--params: no such file {params!r}")
+    kwargs: dict[str, Any] = {"backend": backend, "tool": tool, "tool_length": tool_length}
+    if bodies is not None and arm_name is None:
+        kwargs["bodies"] = bodies
+    else:
+        kwargs["arm"] = arm_name or "classic"
+    if params is not None:
+        kwargs["parameters"] = params
+    return PSM(**kwargs)
+
+
+def _arm_name(arm: str) -> str:
+    from .arm import load_arm
+
+    return load_arm(arm).name
+
+
+def checked_output(path: str, inputs: Sequence[Any] = ()) -> str:
+    """``path`` if a file may be written there (:func:`dvrk_model._io.check_output_path`: not a directory,
+    its folder exists, not one of ``inputs``); ValueError otherwise, naming it. Commands then write
+    atomically (:func:`dvrk_model._io.atomic_write_text`)."""
+    from ._io import check_output_path
+
+    check_output_path(path, inputs)
+    return path

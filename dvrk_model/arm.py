@@ -564,7 +564,7 @@ def available_arms() -> tuple[str, ...]:
     """The names of the arms shipped as package data (every ``dvrk_model/data/arms/*.toml``)."""
     try:
         found = sorted(p.name[:-5] for p in _arms_dir().iterdir() if p.name.endswith(".toml")
-                       and not p.name.startswith("_"))
+                       and not p.name.startswith("_") and p.name != "instruments.toml")
     except (FileNotFoundError, NotADirectoryError):
         found = []
     return tuple(sorted(set(found) | set(ARM_NAMES), key=lambda n: (n not in ARM_NAMES, n)))

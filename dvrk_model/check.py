@@ -61,7 +61,7 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
-from ._cli import OneLineParser, nonneg_int
+from ._cli import OneLineParser, add_arm_arguments, arm_from_args, nonneg_int
 from ._validate import quote
 from ._report import CheckRow, all_passed, format_table, rows_to_json
 from .arm import Geometry
@@ -595,7 +595,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--names", choices=NAME_SETS, default="dvrk",
                         help="joint names of the generated URDF: dvrk (yaw, pitch, insertion; default) or outer")
     parser.add_argument("--urdf", metavar="PATH", help="check this URDF file (default: generate it from the model)")
-    parser.add_argument("--params", metavar="FILE", help="parameter file (TOML/JSON) of the model; default SPEC §11")
+    add_arm_arguments(parser)
     parser.add_argument("--mjcf", metavar="PATH", help="check this MJCF file in MuJoCo (default: generate it)")
     parser.add_argument("--json", action="store_true", help="print the rows as JSON instead of a table")
     parser.add_argument("--robot", metavar="NAME", help="instead, run dvrk_model.robots' checks for robot NAME")
@@ -619,20 +619,17 @@ def main(argv: list[str] | None = None) -> int:
     limitations: list[CheckRow] = []
     try:
         if args.robot is not None:
-            if args.urdf or args.params or args.bodies or args.mjcf:
-                raise ValueError("--robot cannot be combined with --urdf, --params, --bodies or --mjcf")
+            if args.urdf or args.params or args.bodies or args.mjcf or args.arm:
+                raise ValueError("--robot cannot be combined with --urdf, --params, --arm, --bodies or --mjcf")
             rows = _robot_rows(args.robot, args.samples, args.seed)
             title = f"dvrk_model.check --robot {args.robot}: {args.samples} random states, seed {args.seed}"
             meta: dict[str, Any] = {"robot": args.robot}
         else:
-            if args.params:
-                from .params import load_params
-
-                arm = load_params(args.params)
-                if args.bodies and arm.body_set != args.bodies:
-                    raise ValueError(f"--bodies {args.bodies}: {args.params} describes the {arm.body_set!r} bodies")
-            else:
-                arm = PSM(bodies=args.bodies or "dvrk", backend="newton-euler")
+            if args.arm and args.bodies:
+                raise ValueError("--bodies cannot be combined with --arm (use --arm notes for the notes' chain)")
+            arm = arm_from_args(args, backend="newton-euler", bodies=args.bodies or (None if args.arm else "dvrk"))
+            if args.params and args.bodies and arm.body_set != args.bodies:
+                raise ValueError(f"--bodies {args.bodies}: {args.params} describes the {arm.body_set!r} bodies")
             urdf_xml = _read_urdf(args.urdf) if args.urdf else None
             mjcf_xml = _read_urdf(args.mjcf, "MJCF") if args.mjcf else None
             rows = run_checks(arm, urdf_xml, args.samples, args.seed, progress, names=args.names, mjcf_xml=mjcf_xml)

@@ -25,6 +25,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ._validate import as_finite_scalar, as_float_array
+from .actuation import ACTUATION_TERMS
 
 __all__ = ["LinkInertial", "cylinder_inertial", "stack_parameters", "default_links",
            "identified_defaults", "pseudo_inertia", "is_physical", "DEFAULT_LINKS_FILE", "IDENTIFIED_FILE",
@@ -279,7 +280,5 @@ def load_parameter_set(arm: Any, name: str) -> tuple[tuple[LinkInertial, ...], d
     act = data.get("actuation")
     if not act:
         return links, None
-    from .actuation import ACTUATION_TERMS
-
     joints = [j for j in arm.joint_names if j in act] or list(act)
     return links, {t: np.array([float(act[j].get(t, 0.0)) for j in joints]) for t in ACTUATION_TERMS}

@@ -37,7 +37,7 @@ import numpy as np
 
 from ._validate import as_float_array, batch_shape, finite_result
 from .actuation import ACTUATION_TERMS, Actuation, actuation_regressor
-from .arm import Arm, ArmGeometry, Body, Geometry, JointLimits, coupling_matrix, load_arm, offsets
+from .arm import Arm, ArmGeometry, Body, Geometry, JointLimits, _number, coupling_matrix, evaluate, load_arm, offsets
 from .dh import Chain, DHRow, Tree, frame_jacobian
 from .dynamics import TreeModel
 from .evaluators import select
@@ -59,8 +59,6 @@ DEFAULT_LIMITS = _CLASSIC.limits()
 
 def _polar_chain(arm: Arm, geometry: Any = None) -> Chain:
     env = arm.env(geometry)
-    from .arm import _number, evaluate
-
     rows = tuple(DHRow(*(float(_number(evaluate(v, env, f"{arm.name}: polar"), False)) for v in r[:4]), r[4])
                  for r in arm.polar)
     return Chain(rows)

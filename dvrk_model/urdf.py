@@ -105,7 +105,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ._cli import OneLineParser
+from ._cli import OneLineParser, add_arm_arguments, arm_from_args, checked_output
 from ._io import atomic_write_text
 from .dh import dh_transforms
 from .model import BODY_SETS
@@ -449,7 +449,8 @@ def urdf_string(arm: PSM | None = None, *, names: str = "dvrk", velocity: Sequen
         geometry = ", ".join(f"{k}={_fmt(v)}" for k, v in g.values().items())
     units = dict(zip(arm.joint_names, arm.arm.units))
     joint_map = ", ".join(
-        f"{name} = {'-' if S < 0 else ''}qbar{j + 1}" + (f" + {_fmt(-S * sh)} {units[arm.joint_names[j]]}" if sh else "")
+        f"{name} = {'-' if S < 0 else ''}qbar{j + 1}"
+        + (f" {'+' if -S * sh >= 0 else '-'} {_fmt(abs(S * sh))} {units[arm.joint_names[j]]}" if sh else "")
         for j, (name, S, sh) in enumerate(zip(arm.arm.controller.joint_names, layout.signs, layout.shift)))
     dvrk_arm = arm.arm.generation is not None
     base = "the dVRK PSM base frame" if dvrk_arm else "the controller's base frame"
@@ -572,7 +573,7 @@ def main(argv: list[str] | None = None) -> int:
                            description="Write the URDF (with mimic joints, in the dVRK's joint values) of the "
                                        "dVRK PSM without wrist.")
     parser.add_argument("-o", "--output", required=True, help="URDF file to write (atomically)")
-    parser.add_argument("--params", help="parameter file (TOML or JSON, see examples/params_example.toml)")
+    add_arm_arguments(parser)
     parser.add_argument("--bodies", choices=BODY_SETS, default=None,
                         help="body set of the default arm: dvrk (default, the real mechanism) or notes (5 links)")
     parser.add_argument("--names", choices=NAME_SETS, default="dvrk",
@@ -584,16 +585,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.params and args.bodies:
             raise ValueError("--bodies cannot be combined with --params (the file describes the arm)")
-        from ._io import check_output_path
-
-        check_output_path(args.output, inputs=[args.params] if args.params else [])
-        if args.params:
-            from .params import load_params
-
-            arm = load_params(args.params)
-        else:
-            arm = PSM(bodies=args.bodies or "dvrk", backend="newton-euler")
-        path = write_urdf(args.output, arm, names=args.names)
+        if args.arm and args.bodies:
+            raise ValueError("--bodies cannot be combined with --arm (use --arm notes for the notes' chain)")
+        checked_output(args.output, inputs=[args.params] if args.params else [])
+        arm = arm_from_args(args, backend="newton-euler", bodies=args.bodies)
+        path = write_urdf(args.output, arm, names=args.names, tool=args.tool)
     except (ValueError, OSError, RuntimeError) as exc:     # RuntimeError: e.g. a stale generated module
         print(f"{parser.prog}: error: {exc}", file=sys.stderr)
         return 2

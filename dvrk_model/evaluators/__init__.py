@@ -35,6 +35,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from .generated import generated_available
+
 __all__ = ["BACKENDS", "REGISTRY", "Evaluator", "select", "generated_available"]
 
 #: backend name → the module (dotted path) whose ``evaluator(arm, backend)`` builds it
@@ -68,13 +70,6 @@ class Evaluator(Protocol):
     def coriolis(self, qbar: np.ndarray, qbar_d: np.ndarray) -> np.ndarray: ...
     def regressor(self, qbar: np.ndarray, qbar_d: np.ndarray, qbar_dd: np.ndarray) -> np.ndarray: ...
     def forward_dynamics(self, qbar: np.ndarray, qbar_d: np.ndarray, tau: np.ndarray, actuation: Any) -> np.ndarray: ...
-
-
-def generated_available() -> bool:
-    """True if the generated module :mod:`dvrk_model.generated.psm_dynamics` is installed."""
-    from .generated import generated_available as available
-
-    return available()
 
 
 def select(arm: Any, backend: str) -> Evaluator:
