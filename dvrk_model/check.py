@@ -335,8 +335,8 @@ def pinocchio_rows(arm: PSM, urdf_xml: str, states: States, progress: bool = Fal
 
     n = len(states)
     out: dict[str, np.ndarray] = {k: np.empty(n) for k in (
-        "tip", "rcm", "links", "jac", "rnea", "crba", "nle", "grav", "fd", "tipt", "rneat", "crbat",
-        "rneatA", "crbatA", "cortA", "regpin", "reg", "act")}
+        "tip", "rcm", "links", "jac", "rnea", "crba", "nle", "grav", "fd", "tree_tip", "tree_rnea", "tree_crba",
+        "tree_rnea_projected", "tree_crba_projected", "tree_coriolis_projected", "tree_regressor_pin", "reg", "act")}
     for s in _progress(range(n), progress, "pinocchio"):
         u, v, a = r.mimic_q(q[s]), r.mimic_v(qd[s]), r.mimic_v(qdd[s])
         out["tip"][s] = np.abs(r.pose_frame0(_pin.frame_pose(m3, d3, u, tip3)) - T_ref[s]).max()
@@ -357,18 +357,18 @@ def pinocchio_rows(arm: PSM, urdf_xml: str, states: States, progress: bool = Fal
         out["act"][s] = np.abs(r.qbar_efforts(pin.rnea(ma, da, u, v, a) + friction_u) - act_ref[s]).max()
 
         ut, vt, at = r.tree_q(q[s]), r.tree_v(qd[s]), r.tree_v(qdd[s])
-        out["tipt"][s] = np.abs(r.pose_frame0(_pin.frame_pose(mt, dt, ut, tipt)) - T_ref[s]).max()
+        out["tree_tip"][s] = np.abs(r.pose_frame0(_pin.frame_pose(mt, dt, ut, tipt)) - T_ref[s]).max()
         taut_pin = pin.rnea(mt, dt, ut, vt, at)
         taut = r.body_efforts(taut_pin)
-        out["rneat"][s] = np.abs(taut - taut_ref[s]).max()
-        out["rneatA"][s] = np.abs(r.project(taut) - tau3).max()
+        out["tree_rnea"][s] = np.abs(taut - taut_ref[s]).max()
+        out["tree_rnea_projected"][s] = np.abs(r.project(taut) - tau3).max()
         Mt = r.body_matrix(_pin.crba(mt, dt, ut))
-        out["crbat"][s] = np.abs(Mt - Bt_ref[s]).max()
-        out["crbatA"][s] = np.abs(r.project_matrix(Mt) - M3).max()
+        out["tree_crba"][s] = np.abs(Mt - Bt_ref[s]).max()
+        out["tree_crba_projected"][s] = np.abs(r.project_matrix(Mt) - M3).max()
         Ct = r.body_matrix(pin.computeCoriolisMatrix(mt, dt, ut, vt))
-        out["cortA"][s] = np.abs(r.project_matrix(Ct) - C_ref[s]).max()
+        out["tree_coriolis_projected"][s] = np.abs(r.project_matrix(Ct) - C_ref[s]).max()
         Y = np.array(regressor(mt, dt, ut, vt, at))
-        out["regpin"][s] = np.abs(Y @ pin_par - taut_pin).max()
+        out["tree_regressor_pin"][s] = np.abs(Y @ pin_par - taut_pin).max()
         out["reg"][s] = np.abs(r.regressor_qbar(Y) - Y_ref[s]).max()
 
     lay = r.layout
@@ -407,15 +407,15 @@ def pinocchio_rows(arm: PSM, urdf_xml: str, states: States, progress: bool = Fal
         _row("pin mimic: velocity limits = urdf.DEFAULT_VELOCITY", [vel_err], TOL_WRITTEN),
         _row("pin mimic: damping, friction = PSM.actuation viscous, coulomb", [dyn_err], TOL_WRITTEN),
         _row("pin mimic: rnea + armature + URDF friction = PSM.actuator_forces - offset", out["act"], D),
-        _row("pin tree: tool_tip pose at A_u u = PSM.fk", out["tipt"], K),
+        _row("pin tree: tool_tip pose at A_u u = PSM.fk", out["tree_tip"], K),
         _row("pin tree: every joint's limits = multiplier x its driver's", [tree_err], TOL_LIMITS),
-        _row("pin tree: rnea = tree Newton-Euler", out["rneat"], D),
-        _row("pin tree: crba = tree B(q)", out["crbat"], D),
-        _row("pin tree: A^T rnea = pin mimic rnea", out["rneatA"], D),
-        _row("pin tree: A^T M A = pin mimic crba", out["crbatA"], D),
-        _row("pin tree: A^T C A = PSM.coriolis", out["cortA"], D),
+        _row("pin tree: rnea = tree Newton-Euler", out["tree_rnea"], D),
+        _row("pin tree: crba = tree B(q)", out["tree_crba"], D),
+        _row("pin tree: A^T rnea = pin mimic rnea", out["tree_rnea_projected"], D),
+        _row("pin tree: A^T M A = pin mimic crba", out["tree_crba_projected"], D),
+        _row("pin tree: A^T C A = PSM.coriolis", out["tree_coriolis_projected"], D),
         _row("pin tree: dynamic parameters = PSM parameters in link frames", [par_err], D),
-        _row("pin tree: regressor @ dynamic parameters = pin rnea", out["regpin"], D),
+        _row("pin tree: regressor @ dynamic parameters = pin rnea", out["tree_regressor_pin"], D),
         _row("pin tree: A^T Y M = PSM.regressor (bodies)", out["reg"], D),
     ]
 
