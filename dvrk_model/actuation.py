@@ -135,6 +135,9 @@ class Actuation:
     def __setattr__(self, name: str, value: Any) -> None:
         raise AttributeError("Actuation is immutable (build a new one)")
 
+    def __reduce__(self) -> tuple[Any, ...]:          # pickle and copy: rebuild from the coefficients
+        return (Actuation, tuple(self._c[t] for t in ACTUATION_TERMS))
+
     def __repr__(self) -> str:
         return "Actuation(" + ", ".join(f"{k}={v.tolist()}" for k, v in self._c.items()) + ")"
 
