@@ -257,3 +257,37 @@ def test_pinocchio_backend_on_the_classic_tree():
                          ("regressor", (q, qd, qdd)), ("forward_dynamics", (q, qd, qdd))):
         ref, got = getattr(ne, method)(*args), getattr(pa, method)(*args)
         assert np.abs(got - ref).max() < 1e-10 * max(1.0, np.abs(ref).max()), method
+
+
+def test_shipped_arms_and_the_old_spellings_agree():
+    """arm="classic"/"notes" are the old bodies="dvrk"/"notes"; parameters= is links= by name."""
+    rng = np.random.default_rng(SEED + 7)
+    q, qd, qdd = _states(rng, 5)
+    q = np.column_stack([q, rng.uniform(0, 0.2, 5)])
+    qd, qdd = np.column_stack([qd, qd[:, :1]]), np.column_stack([qdd, qdd[:, :1]])
+    for new, old in ((PSM(arm="classic"), PSM()), (PSM(arm="notes"), PSM(bodies="notes")),
+                     (PSM(parameters="representative"), PSM(links="representative"))):
+        assert new.body_set == old.body_set and new.parameter_names == old.parameter_names
+        assert np.array_equal(new.parameters, old.parameters)
+        assert np.array_equal(new.actuator_forces(q, qd, qdd), old.actuator_forces(q, qd, qdd))
+    with pytest.raises(ValueError, match="arm must be one of"):
+        PSM(arm="nope")
+    with pytest.raises(ValueError, match="bodies='notes' is the arm 'notes'"):
+        PSM(arm="classic", bodies="notes")
+
+
+def test_instruments_of_another_generation_are_refused_by_name():
+    from dvrk_model import dvrk
+
+    arm = parse_arm('name = "classic_test"\nbase = "classic"\n[instruments]\n'
+                    'OTHER_420006 = { tool_length = 0.467, generation = "si" }\n')
+    with pytest.raises(ValueError, match="tool 'OTHER_420006' is a dVRK-si instrument, not for the 'classic_test' arm"):
+        PSM(arm=arm, tool="OTHER_420006")
+    model = PSM(arm=arm, tool="OTHER_420006", tool_length=0.467)     # an explicit length admits it
+    assert model.tool_length == 0.467
+    # the insertion offset follows the length: s3 = −(L_RCC − l_tool)
+    qbar = dvrk.joints_from_dvrk([0.0, 0.0, 0.1], arm=model)[0]
+    assert qbar[2] == pytest.approx(0.1 - (0.4318 - 0.467), abs=EXACT)
+    assert dvrk.joints_from_dvrk([0.0, 0.0, 0.1], tool_length=0.467)[0][2] == qbar[2]
+    with pytest.raises(ValueError, match="unknown dVRK tool 'SCISSORS'"):
+        dvrk.tool_pose([0.0, 0.0, 0.1], arm="classic", tool="SCISSORS")
