@@ -4,7 +4,8 @@ The file is a table with these keys, every one optional (a missing key keeps the
 of :class:`~dvrk_model.PSM`); any other key is an error that names it::
 
     description = "free text"
-    bodies = "dvrk"                   # "dvrk" (the real mechanism) or "notes" (the notes' 5-link chain)
+    arm = "classic"                   # a shipped arm (dvrk_model/data/arms/NAME.toml); default classic
+    bodies = "dvrk"                   # "dvrk" (the Classic's real mechanism) or "notes" (the notes' 5-link chain)
     parameter_set = "identified"      # what links and actuation not given default to: "identified"
                                       # (dvrk only, its default) or "representative" (notes' default)
     g0 = [-9.81, 0.0, 0.0]            # gravity acceleration in frame 0, m/s²
@@ -80,6 +81,7 @@ from typing import Any
 import numpy as np
 
 from ._io import atomic_write_text
+from .arm import load_arm
 from .links import PARAMETER_SETS, LinkInertial, default_links, identified_defaults
 from .model import ACTUATED, BODY_SETS, EFFORT_UNITS, N_ACTUATED, UNITS, psm_bodies
 from .newton_euler import BODY_PARAMETER_NAMES, N_BODY_PARAMETERS
@@ -87,7 +89,7 @@ from .psm import ACTUATION_TERMS, DEFAULT_G0, DEFAULT_LIMITS, PSM, Actuation, Ge
 
 __all__ = ["ParamsError", "load_params", "parse_params", "dumps", "save_params", "TOP_KEYS"]
 
-TOP_KEYS = ("description", "bodies", "parameter_set", "g0", "geometry", "limits", "links", "actuation", "provenance")
+TOP_KEYS = ("description", "arm", "bodies", "parameter_set", "g0", "geometry", "limits", "links", "actuation", "provenance")
 _GEOMETRY_KEYS = ("b", "e", "sigma", "gamma")
 _LIMIT_KEYS = ("lower", "upper", "effort")
 _INERTIAL_KEYS = ("mass", "com", "inertia")
@@ -123,9 +125,13 @@ def parse_params(data: Any, where: str = "params") -> PSM:
     description = data.get("description", "")
     if not isinstance(description, str):
         raise ParamsError(f"{where}: description: must be text; got {_kind(description)}")
-    bodies = data.get("bodies", "dvrk")
+    if "arm" in data and data["arm"] not in ("classic", "notes"):
+        return _parse_arm_params(data, where, description)
+    bodies = data.get("bodies", "notes" if data.get("arm") == "notes" else "dvrk")
     if not isinstance(bodies, str) or bodies not in BODY_SETS:
         raise ParamsError(f"{where}: bodies: must be one of {', '.join(map(repr, BODY_SETS))}; got {_kind(bodies)}")
+    if "arm" in data and {"classic": "dvrk", "notes": "notes"}[data["arm"]] != bodies:
+        raise ParamsError(f"{where}: bodies: {bodies!r} is not the bodies of arm = {data['arm']!r}")
     base_links, base_actuation = _parameter_set(where, data.get("parameter_set"), bodies)
     g0 = _array(where, "g0", data["g0"], (3,)) if "g0" in data else np.asarray(DEFAULT_G0)
     geometry = _geometry(where, data.get("geometry", {}))
@@ -140,6 +146,84 @@ def parse_params(data: Any, where: str = "params") -> PSM:
         raise ParamsError(f"{where}: {exc}") from None
     arm.description = description
     arm.provenance = provenance
+    return arm
+
+
+def _parse_arm_params(data: Mapping[str, Any], where: str, description: str) -> PSM:
+    """A parameter file of an arm other than the Classic and the notes' (``arm = "NAME"``): the same
+    keys, with the arm's geometry names, joints and parameter sets."""
+    name = data["arm"]
+    if not isinstance(name, str):
+        raise ParamsError(f"{where}: arm: must be the name of a shipped arm; got {_kind(name)}")
+    try:
+        desc = load_arm(name)
+    except ValueError as exc:
+        raise ParamsError(f"{where}: arm: {exc}") from None
+    if "bodies" in data:
+        raise ParamsError(f"{where}: bodies: only for the 'classic' and 'notes' arms; this file is for arm = {name!r}")
+    set_name = data.get("parameter_set", desc.default_parameters)
+    if set_name is None:                             # an arm without parameter sets: the file gives every body
+        return _parse_arm_links_only(data, where, description, desc)
+    if not isinstance(set_name, str) or set_name not in desc.parameter_sets:
+        raise ParamsError(f"{where}: parameter_set: must be one of {', '.join(map(repr, desc.parameter_sets))}; "
+                          f"got {_kind(set_name)}")
+    geometry = _table(where, "geometry", data.get("geometry", {}), tuple(desc.geometry))
+    geometry = {k: _number(where, f"geometry.{k}", v) for k, v in geometry.items()}
+    try:
+        base = PSM(geometry or None, arm=desc, parameters=set_name, backend="newton-euler")
+    except ValueError as exc:
+        raise ParamsError(f"{where}: {exc}") from None
+    m = len(desc.joint_names)
+    g0 = _array(where, "g0", data["g0"], (3,)) if "g0" in data else base.g0
+    limits = base.limits
+    if "limits" in data:
+        x = _table(where, "limits", data["limits"], _LIMIT_KEYS)
+        values = {k: _array(where, f"limits.{k}", x[k], (m,)) if k in x else getattr(base.limits, k) for k in _LIMIT_KEYS}
+        try:
+            limits = JointLimits(**values, names=desc.joint_names, units=desc.units)
+        except ValueError as exc:
+            raise ParamsError(f"{where}: limits: {exc}") from None
+    names = tuple(b.name for b in base.bodies)
+    links = _links(where, data.get("links", {}), names, base.links)
+    actuation = _actuation(where, data.get("actuation", {}), base.actuation, desc.joint_names)
+    provenance = _provenance(where, "provenance", data.get("provenance", {}))
+    try:
+        arm = PSM(base.geometry, links, g0, limits, arm=desc, actuation=actuation)
+    except ValueError as exc:
+        raise ParamsError(f"{where}: {exc}") from None
+    arm.description = description
+    arm.provenance = provenance
+    return arm
+
+
+def _parse_arm_links_only(data: Mapping[str, Any], where: str, description: str, desc: Any) -> PSM:
+    names = tuple(r["name"] for r in desc.body_rows)
+    given = data.get("links", {})
+    missing = [n for n in names if not isinstance(given, dict) or n not in given]
+    if missing:
+        raise ParamsError(f"{where}: links.{missing[0]}: missing; the arm {desc.name!r} has no parameter set, so the "
+                          f"file must give every body ({', '.join(names)})")
+    links = _links(where, given, names, (None,) * len(names))
+    m = len(desc.joint_names)
+    actuation = _actuation(where, data.get("actuation", {}), Actuation(n=m), desc.joint_names)
+    geometry = _table(where, "geometry", data.get("geometry", {}), tuple(desc.geometry))
+    geometry = {k: _number(where, f"geometry.{k}", v) for k, v in geometry.items()}
+    g0 = _array(where, "g0", data["g0"], (3,)) if "g0" in data else None
+    limits = None
+    if "limits" in data:
+        x = _table(where, "limits", data["limits"], _LIMIT_KEYS)
+        missing = [k for k in _LIMIT_KEYS if k not in x]
+        if missing and desc.controller is None:
+            raise ParamsError(f"{where}: limits.{missing[0]}: missing (the arm has no controller limits)")
+        base = desc.limits() if desc.controller is not None else None
+        values = {k: _array(where, f"limits.{k}", x[k], (m,)) if k in x else getattr(base, k) for k in _LIMIT_KEYS}
+        limits = JointLimits(**values, names=desc.joint_names, units=desc.units)
+    try:
+        arm = PSM(geometry or None, links, g0, limits, arm=desc, actuation=actuation)
+    except ValueError as exc:
+        raise ParamsError(f"{where}: {exc}") from None
+    arm.description = description
+    arm.provenance = _provenance(where, "provenance", data.get("provenance", {}))
     return arm
 
 
@@ -249,8 +333,9 @@ def _link(where: str, key: str, name: str, d: Any) -> LinkInertial:
         raise ParamsError(f"{where}: {key}.{bad}: {msg}") from None
 
 
-def _actuation(where: str, x: Any, base: Actuation) -> Actuation:
+def _actuation(where: str, x: Any, base: Actuation, joints: tuple[str, ...] = ACTUATED) -> Actuation:
     """Friction and rotor inertia: ``x`` maps actuated joint names to tables of ACTUATION_TERMS (default: ``base``)."""
+    ACTUATED = joints
     if not isinstance(x, dict):
         raise ParamsError(f"{where}: actuation: must be a table of joint tables keyed by joint name "
                           f"({', '.join(ACTUATED)}); got {_kind(x)}")
@@ -366,9 +451,12 @@ def dumps(arm: PSM, description: str | None = None, provenance: Mapping[str, Any
     """
     if not isinstance(arm, PSM):
         raise ValueError(f"arm must be a dvrk_model.PSM; got {type(arm).__name__}")
+    shipped = arm.arm.source.startswith("dvrk_model/data/arms/")
+    if arm.body_set not in BODY_SETS and not (shipped and arm.body_set == arm.arm.name):
+        raise ValueError(f"arm: a parameter file holds the body sets {', '.join(BODY_SETS)} or a shipped arm's "
+                         f"bodies; this arm has a {arm.body_set} body tree")
     if arm.body_set not in BODY_SETS:
-        raise ValueError(f"arm: a parameter file holds the body sets {', '.join(BODY_SETS)}; this arm has a "
-                         f"{arm.body_set} body tree")
+        return _dumps_arm(arm, description, provenance)
     if description is None:
         description = getattr(arm, "description", "") or ""
     if provenance is None:
@@ -417,6 +505,33 @@ def dumps(arm: PSM, description: str | None = None, provenance: Mapping[str, Any
             "",
             f"[actuation.{joint}]    # coulomb, offset {f}; viscous {f}·s/{m}; armature {inertia}",
         ] + [f"{term} = {_t(getattr(act, term)[j])}" for term in ACTUATION_TERMS]
+    if provenance:
+        lines += _provenance_lines("provenance", provenance)
+    return "\n".join(lines) + "\n"
+
+
+def _dumps_arm(arm: PSM, description: str | None, provenance: Mapping[str, Any] | None) -> str:
+    """:func:`dumps` for a shipped arm other than the Classic and the notes' (``arm = "NAME"``)."""
+    description = description if description is not None else getattr(arm, "description", "") or ""
+    provenance = provenance if provenance is not None else getattr(arm, "provenance", None) or {}
+    lim, act, desc = arm.limits, arm.actuation, arm.arm
+    units = desc.units
+    lines = [
+        "# dvrk_model parameter file: python -m dvrk_model check --params FILE, python -m dvrk_model urdf --params FILE",
+        "# Every key is optional (missing keys keep the arm's defaults). Units: SI (m, rad, kg, N, N·m).",
+    ]
+    if description:
+        lines.append(f"description = {_tstr(description)}")
+    lines += [f"arm = {_tstr(desc.name)}", f"g0 = {_tlist(arm.g0)}    # gravity acceleration in frame 0, m/s²", "",
+              "[geometry]"]
+    lines += [f"{_tkey(k)} = {_t(v)}" for k, v in arm.geometry.values().items()]
+    lines += ["", f"[limits]    # home coordinates q̄ = ({', '.join(desc.joint_names)}) in {', '.join(units)}",
+              f"lower = {_tlist(lim.lower)}", f"upper = {_tlist(lim.upper)}", f"effort = {_tlist(lim.effort)}"]
+    for body, link in zip(arm.bodies, arm.links):
+        lines += ["", f"[links.{body.name}]", f"mass = {_t(link.mass)}", f"com = {_tlist(link.com)}",
+                  f"inertia = {_tlist(link.inertia)}"]
+    for j, joint in enumerate(desc.joint_names):
+        lines += ["", f"[actuation.{_tkey(joint)}]"] + [f"{term} = {_t(getattr(act, term)[j])}" for term in ACTUATION_TERMS]
     if provenance:
         lines += _provenance_lines("provenance", provenance)
     return "\n".join(lines) + "\n"

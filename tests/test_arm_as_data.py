@@ -291,3 +291,22 @@ def test_instruments_of_another_generation_are_refused_by_name():
     assert dvrk.joints_from_dvrk([0.0, 0.0, 0.1], tool_length=0.467)[0][2] == qbar[2]
     with pytest.raises(ValueError, match="unknown dVRK tool 'SCISSORS'"):
         dvrk.tool_pose([0.0, 0.0, 0.1], arm="classic", tool="SCISSORS")
+
+
+def test_parameter_file_of_an_arm_given_as_data(rr, tmp_path):
+    """A parameter file with ``arm = "<arm file>"`` gives the arm's bodies by name (no code for the arm)."""
+    from dvrk_model.params import load_params
+
+    arm_file = tmp_path / "rr.toml"
+    arm_file.write_text(RR_TOML)
+    lines = [f"arm = {str(arm_file)!r}"]
+    for body, link in zip(rr.bodies, rr.links):
+        lines += [f"[links.{body.name}]", f"mass = {link.mass!r}", f"com = {link.com.tolist()!r}",
+                  f"inertia = {link.inertia.tolist()!r}"]
+    for j, joint in enumerate(rr.joint_names):
+        lines += [f"[actuation.{joint}]"] + [f"{t} = {float(v[j])!r}" for t, v in rr.actuation.coefficients.items()]
+    path = tmp_path / "rr_params.toml"
+    path.write_text("\n".join(lines) + "\n")
+    back = load_params(path)
+    assert back.arm.name == "planar_rr" and np.array_equal(back.parameters, rr.parameters)
+    assert np.array_equal(back.limits.lower, rr.limits.lower) and np.array_equal(back.g0, rr.g0)
