@@ -56,11 +56,14 @@ class LinkInertial:
     com: np.ndarray
     inertia: np.ndarray
     name: str = ""
+    #: False admits the limits of real bodies a named parameter set may hold: a massless body (m = 0)
+    #: and a point mass (zero inertia); the inertia must then be positive SEMI-definite
+    strict: bool = True
 
     def __post_init__(self) -> None:
         where = f" of link {self.name!r}" if self.name else ""
         m = as_finite_scalar(f"mass{where}", self.mass)
-        if m <= 0:
+        if m <= 0 and (self.strict or m < 0):
             raise ValueError(f"mass{where} must be > 0 kg; got {m}")
         com = as_float_array(f"com{where}", self.com, (3,)).copy()
         I = as_float_array(f"inertia{where}", self.inertia, (3, 3)).copy()
@@ -69,10 +72,12 @@ class LinkInertial:
             raise ValueError(f"inertia{where} must be symmetric; got {I.tolist()}")
         I = 0.5 * (I + I.T)
         ev = np.linalg.eigvalsh(I)
-        if ev[0] <= 0:
+        if not self.strict and ev[0] >= -_SYM_RTOL * scale:
+            ev = np.maximum(ev, 0.0)
+        elif ev[0] <= 0:
             raise ValueError(
                 f"inertia{where} must be positive definite; principal moments {_fmt(ev)} kg·m²")
-        if ev[2] > (ev[0] + ev[1]) * (1 + _TRI_RTOL):
+        if ev[2] > (ev[0] + ev[1]) * (1 + _TRI_RTOL) + (0.0 if self.strict else _SYM_RTOL * scale):
             raise ValueError(
                 f"inertia{where}: principal moments {_fmt(ev)} violate the triangle inequality "
                 f"({ev[2]:g} > {ev[0]:g} + {ev[1]:g}); no mass distribution has them")
@@ -276,7 +281,9 @@ def load_parameter_set(arm: Any, name: str) -> tuple[tuple[LinkInertial, ...], d
     data = tomllib.loads(text)
     if "links" not in data:
         raise ValueError(f"{where}: a parameter set needs [links.BODY] tables")
-    links = tuple(LinkInertial(d["mass"], d["com"], d["inertia"], body) for body, d in data["links"].items())
+    # a named set may hold massless bodies and point masses (strict=False); identification keeps the strict test
+    links = tuple(LinkInertial(d["mass"], d["com"], d["inertia"], body, strict=False)
+                  for body, d in data["links"].items())
     act = data.get("actuation")
     if not act:
         return links, None
