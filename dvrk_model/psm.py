@@ -498,6 +498,10 @@ class PSM:
         actuated joint j and actuation term t ``e_j basis_t(q̄̇_j, q̄̈_j)`` (:mod:`dvrk_model.actuation`).
         Independent of the parameters.
         """
+        if self._single_state is not None:            # the compiled kernel: rigid and actuation columns at once
+            out = self._single_state.regressor(qbar, qbar_d, qbar_dd)
+            if out is not None:
+                return out
         s = self._states(qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
 
         def compute() -> np.ndarray:
@@ -511,7 +515,15 @@ class PSM:
 
     def actuator_forces(self, qbar: Any, qbar_d: Any, qbar_dd: Any) -> np.ndarray:
         """What the motors supply (..., m): ``τ̄ + Σ_t c_t basis_t(q̄̇, q̄̈)`` — today
-        ``τ̄ + I_a q̄̈ + f_c sign(q̄̇) + f_v q̄̇ + f_o`` (N·m or N)."""
+        ``τ̄ + I_a q̄̈ + f_c sign(q̄̇) + f_v q̄̇ + f_o`` (N·m or N).
+
+        One state on the compiled extension runs its kernel of the same sum (the generated code packs
+        this model's actuation coefficients; it exists only when the actuation terms are the ones it knows).
+        """
+        if self._single_state is not None:
+            out = self._single_state.actuator_forces(qbar, qbar_d, qbar_dd)
+            if out is not None:
+                return out
         s = self._states(qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
         return self._finite("PSM.actuator_forces", lambda: self._evaluator.rnea(s["qbar"], s["qbar_d"], s["qbar_dd"])
                             + self.actuation.forces(s["qbar_d"], s["qbar_dd"]), s)
@@ -522,8 +534,13 @@ class PSM:
 
         Friction is evaluated at the given velocity, with ``sign(0) = 0`` (no stiction: at exactly
         zero velocity the Coulomb term is zero). The evaluator solves with the armature diagonal
-        ``I_a`` and the non-rigid bias ``f(q̄̇)`` of :attr:`actuation`.
+        ``I_a`` and the non-rigid bias ``f(q̄̇)`` of :attr:`actuation` (one state on the compiled
+        extension: its LDLᵀ kernel with the same packed coefficients).
         """
+        if self._single_state is not None:
+            out = self._single_state.forward_dynamics(qbar, qbar_d, tau)
+            if out is not None:
+                return out
         s = self._states(qbar=qbar, qbar_d=qbar_d, tau=tau)
         return self._finite("PSM.forward_dynamics", lambda: self._evaluator.forward_dynamics(
             s["qbar"], s["qbar_d"], s["tau"], self.actuation), s)
