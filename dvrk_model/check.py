@@ -228,9 +228,12 @@ def spec_rows(arm: PSM, states: States) -> list[CheckRow]:
     if arm.rcm_index is None or arm.arm.polar is None:     # the identities of an arm with an RCM and a polar form
         return []
     g = arm.geometry
-    F = arm.body_frames(states.qbar)                  # (n, bodies + 1, 4, 4)
-    tool, holder = arm.tool_index, arm.rcm_index
-    p4, z4, p5 = F[:, holder + 1, :3, 3], F[:, holder + 1, :3, 2], F[:, tool + 1, :3, 3]
+    tool, holder, path = arm.tool_index, arm.rcm_index, arm.tool_path
+    if holder not in path:
+        return []
+    F = arm.frames(states.qbar)                       # (n, len(path) + 1, 4, 4): frame 0, then the tool's path
+    i4, i5 = path.index(holder) + 1, len(path)
+    p4, z4, p5 = F[:, i4, :3, 3], F[:, i4, :3, 2], F[:, i5, :3, 3]
     d5 = arm.joint_map(states.qbar)[:, tool]
     home = arm.fk(np.zeros(len(arm.joint_names)))
     distance = g.b * np.cos(g.gamma) if isinstance(g, Geometry) else arm.arm.rcm_distance(g)

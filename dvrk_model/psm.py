@@ -298,6 +298,11 @@ class PSM:
         return self._tool_index()
 
     @property
+    def tool_path(self) -> tuple[int, ...]:
+        """Indices of the bodies from the base to the tool body (the serial path :meth:`frames` follows)."""
+        return self._path
+
+    @property
     def rcm_index(self) -> int | None:
         """Index of the body whose frame locates the RCM (:meth:`rcm`), or None if the arm declares none."""
         return self._rcm_body
