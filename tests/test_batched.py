@@ -185,7 +185,7 @@ def test_backend_choice():
     assert PSM().backend == (("compiled" if PSM(backend="generated")._evaluator.compiled else "generated")
                              if backends.generated_available() else "newton-euler")
     assert PSM()._evaluator.compiled == (EXT is not None)
-    with pytest.raises(ValueError, match=r"backend must be one of 'auto', 'compiled', 'generated', 'newton-euler'; got 'fast'"):
+    with pytest.raises(ValueError, match=r"backend must be one of 'auto', 'compiled', 'generated', 'newton-euler', 'pinocchio'; got 'fast'"):
         PSM(backend="fast")
 
 
