@@ -10,6 +10,9 @@ Tolerance tiers (absolute for quantities of order 1 in SI units; pass them as rt
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import numpy as np
 
 from dvrk_model import PSM, Geometry, LinkInertial
@@ -108,3 +111,33 @@ def random_arms(rng: np.random.Generator, k: int = 5, backend: str = "newton-eul
                         backend=backend))
     assert all(a.backend == backend for a in arms)
     return arms
+
+
+# ---- files the tests read: vendored reference data and the recordings (outside the repository) ------------
+DATA = Path(__file__).resolve().parent / "data"
+RECORDINGS_ENV = "DVRK_MODEL_RECORDINGS"
+
+
+def vendored(name: str) -> Path:
+    """Path of a reference file vendored in ``tests/data/`` (e.g. ``"dvrk-classic-psm1.urdf"``; MIT
+    licence, see ``tests/data/LICENSE-dvrk_model``). A missing file is an error, never a skip."""
+    path = DATA / name
+    if not path.is_file():
+        raise FileNotFoundError(f"vendored test file {name!r} is not in {DATA}")
+    return path
+
+
+def recordings_dir() -> Path:
+    """The directory holding the recordings (``dvrk-psm-recording/``, ``dvrk-psm2-recording/``): the
+    environment variable ``DVRK_MODEL_RECORDINGS`` when set, else ``<repository>/../shared/data``."""
+    env = os.environ.get(RECORDINGS_ENV)
+    if env:
+        return Path(env).expanduser().resolve()
+    return Path(__file__).resolve().parents[2] / "shared" / "data"
+
+
+def recording(name: str) -> Path:
+    """Path of a recording below :func:`recordings_dir`, e.g.
+    ``recording("dvrk-psm-recording/one_results.csv")``. The file may not exist (the recordings are not
+    part of the repository): tests check ``.exists()`` and skip with the path in the reason."""
+    return recordings_dir() / name

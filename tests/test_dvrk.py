@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _helpers import assert_close
+from _helpers import assert_close, vendored
 
 from dvrk_model import PSM, Geometry, JointLimits, dvrk
 
@@ -32,9 +32,7 @@ P3_TOL = 7e-3            # pivot P3 vs the Classic URDF [m] (measured ≤ 6.77 m
 WRONG_SIDE = 0.05        # a wrong sign choice puts a pivot at least this far off [m] (0.081 or 1.034)
 FIT = 1e-9               # a candidate (X, Y, offsets) "fits the tool frame"
 
-URDF = Path(__file__).resolve().parents[2] / "shared" / "ref" / "dvrk-classic-psm1.urdf"
-if not URDF.exists():                                          # a copy in the repository, if any
-    URDF = Path(__file__).resolve().parents[1] / "urdf" / "dvrk-classic-psm1.urdf"
+URDF = vendored("dvrk-classic-psm1.urdf")
 
 # PSM.json / tool file numbers, independent of dvrk.py
 LOWER = np.array([-1.588, -0.925025, 0.0])

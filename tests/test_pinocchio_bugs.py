@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _helpers import EXACT, assert_close
+from _helpers import EXACT, assert_close, vendored
 
 from dvrk_model import PSM
 from dvrk_model._pin import Readings
@@ -27,7 +27,7 @@ from dvrk_model.urdf import urdf_string
 pin = pytest.importorskip("pinocchio")
 
 ROOT = Path(__file__).resolve().parents[1]
-CLASSIC = Path(__file__).resolve().parents[2] / "shared" / "ref" / "dvrk-classic-psm1.urdf"
+CLASSIC = vendored("dvrk-classic-psm1.urdf")
 BUG_PRESENT = 1e-3   # an error this large is a wrong answer, not rounding (entries are of order 0.01–1)
 FIXED = ("pin {v}: {what} is now correct with mimic joints (largest error {err:.2e}); the pin 4.1.0 bug "
          "is fixed — remove the workaround ({where}), update SPEC §10 and this test")
@@ -214,8 +214,6 @@ def test_published_classic_urdf_is_refused_with_mimic_because_its_mimic_joints_a
     without mimic, refuses it with mimic=True ("Mimicking and mimicked configuration spaces have different
     sizes": a continuous joint has nq = 2), and reads it once they are revolute (with limits). This is why
     the package's URDF writes revolute and prismatic mimic joints only (stack-of-tasks/pinocchio#2753)."""
-    if not CLASSIC.exists():
-        pytest.skip(f"dVRK Classic URDF not found at {CLASSIC}")
     text = CLASSIC.read_text(encoding="utf-8")
     continuous_mimic = re.findall(r'<joint name="(\w+)" type="continuous">(?:(?!</joint>).)*<mimic', text, re.S)
     assert continuous_mimic == ["pitch_2", "pitch_3", "pitch_4", "pitch_5", "pitch_6"]

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _helpers import EXACT, assert_close, random_actuation, random_geometry, random_inertial, random_links
+from _helpers import EXACT, assert_close, random_actuation, random_geometry, random_inertial, random_links, vendored
 
 from dvrk_model import PSM, Geometry
 from dvrk_model import urdf as U
@@ -26,7 +26,7 @@ from dvrk_model.params import dumps
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMITTED = ROOT / "urdf" / "psm.urdf"
-CLASSIC = Path(__file__).resolve().parents[2] / "shared" / "ref" / "dvrk-classic-psm1.urdf"
+CLASSIC = vendored("dvrk-classic-psm1.urdf")
 ROT_EXACT = 1e-15   # a rotation rebuilt from rpy, entries of order 1
 LITERAL = 3e-5      # the Classic URDF's 1.5708 for π/2 (ref §2: its roll link matches the controller to 2e-6 m,
                     # 9e-6 per rotation entry)
@@ -174,8 +174,6 @@ def test_urdf_joint_values_are_the_dvrk_controllers(geometry):
 def test_urdf_matches_the_published_classic_urdf_at_the_same_joint_states():
     """The dVRK's joint_states drive both: our tool_tip·Rot_z(π) = the Classic URDF's PSM1_roll_link, in
     their base links (both the dVRK PSM base frame), up to that file's 1.5708 literals."""
-    if not CLASSIC.exists():
-        pytest.skip(f"dVRK Classic URDF not found at {CLASSIC}")
     ours = _yourdfpy(U.urdf_string(PSM(backend="newton-euler")))
     theirs = _yourdfpy(CLASSIC.read_text(encoding="utf-8"))
     rng = np.random.default_rng(SEED + 1)
