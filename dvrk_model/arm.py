@@ -327,12 +327,15 @@ class Instrument:
 @dataclass(frozen=True)
 class ParameterSet:
     """A named parameter set of an arm: a resource ``file`` (relative to ``dvrk_model/data/arms/``)
-    and, for a JSON file of several body sets, the ``key`` of this arm's list."""
+    and, for a JSON file of several body sets, the ``key`` of this arm's list. ``arm``: the name of
+    another arm whose bodies and joint map the set comes with (an arm variant, e.g. the Si's ``cad`` set
+    in the URDF's own geometry: ``PSM(arm="si", parameters="cad")`` is that arm), or None."""
 
     name: str
     file: str
     key: str | None = None
     description: str = ""
+    arm: str | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -471,12 +474,15 @@ class Arm:
         if tool is None:
             tool = self.default_instrument
         if not isinstance(tool, str) or tool not in self.instruments:
-            known = ", ".join(sorted(n for n, i in self.instruments.items() if i.generation == self.generation))
-            raise ValueError(f"unknown dVRK tool {tool!r}; known tools: {known} (or pass tool_length= in m)")
+            known = ", ".join(sorted(n for n, i in self.instruments.items()
+                                     if self.generation is None or i.generation == self.generation))
+            raise ValueError(f"unknown dVRK tool {tool!r}; known tools: {known} (or give its length: tool_length= "
+                             "in m, --tool-length on the command line)")
         ins = self.instruments[tool]
         if self.generation is not None and ins.generation != self.generation:
             raise ValueError(f"tool {tool!r} is a dVRK-{ins.generation} instrument, not for the {self.name!r} arm "
-                             f"({self.generation}); pass tool_length= (in m) to use it anyway")
+                             f"({self.generation}); give its length to use it anyway (tool_length= in m, "
+                             "--tool-length on the command line)")
         return ins
 
     def tool_length(self, tool: str | None = None, *, tool_length: float | None = None) -> float:
@@ -682,7 +688,8 @@ def parse_arm(text: str, source: str = "<string>") -> Arm:
     for set_name, d in data.get("parameter_sets", {}).items():
         if isinstance(d, str):
             d = {"file": d}
-        sets[set_name] = ParameterSet(set_name, str(d["file"]), d.get("key"), str(d.get("description", "")))
+        sets[set_name] = ParameterSet(set_name, str(d["file"]), d.get("key"), str(d.get("description", "")),
+                                      None if d.get("arm") is None else str(d["arm"]))
     default_parameters = data.get("default_parameters")
     if default_parameters is not None and default_parameters not in sets:
         raise ValueError(f"{source}: default_parameters {default_parameters!r} is none of {sorted(sets)}")

@@ -187,10 +187,10 @@ def tool_length_of(tool: str | None = None, *, tool_length: float | None = None,
     0.4162
     >>> tool_length_of(tool_length=0.41)
     0.41
-    >>> tool_length_of("SCISSORS")
+    >>> tool_length_of("SCISSORS")  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    ValueError: unknown dVRK tool 'SCISSORS'; known tools: LARGE_NEEDLE_DRIVER_400006 (or pass tool_length= in m)
+    ValueError: unknown dVRK tool 'SCISSORS'; known tools: BOWEL_GRASPER_400127, ... (or give its length: ...)
     """
     return _length_of(arm, tool, tool_length)
 

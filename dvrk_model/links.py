@@ -55,11 +55,15 @@ class LinkInertial:
     com: np.ndarray
     inertia: np.ndarray
     name: str = ""
+    #: True admits the limits of physical bodies: a massless body (m = 0) and a point mass or a
+    #: rod (inertia positive semi-definite), as in named parameter sets (the dVRK's point-mass
+    #: gravity model, a URDF link without inertial); identification keeps the strict test.
+    degenerate: bool = False
 
     def __post_init__(self) -> None:
         where = f" of link {self.name!r}" if self.name else ""
         m = as_finite_scalar(f"mass{where}", self.mass)
-        if m <= 0:
+        if m < 0 or (m == 0 and not self.degenerate):
             raise ValueError(f"mass{where} must be > 0 kg; got {m}")
         com = as_float_array(f"com{where}", self.com, (3,)).copy()
         I = as_float_array(f"inertia{where}", self.inertia, (3, 3)).copy()
@@ -68,7 +72,9 @@ class LinkInertial:
             raise ValueError(f"inertia{where} must be symmetric; got {I.tolist()}")
         I = 0.5 * (I + I.T)
         ev = np.linalg.eigvalsh(I)
-        if ev[0] <= 0:
+        if self.degenerate and ev[0] >= -_SYM_RTOL * scale:
+            ev = np.maximum(ev, 0.0)
+        if ev[0] < 0 or (ev[0] == 0 and not self.degenerate):
             raise ValueError(
                 f"inertia{where} must be positive definite; principal moments {_fmt(ev)} kg·m²")
         if ev[2] > (ev[0] + ev[1]) * (1 + _TRI_RTOL):
@@ -275,7 +281,8 @@ def load_parameter_set(arm: Any, name: str) -> tuple[tuple[LinkInertial, ...], d
     data = tomllib.loads(text)
     if "links" not in data:
         raise ValueError(f"{where}: a parameter set needs [links.BODY] tables")
-    links = tuple(LinkInertial(d["mass"], d["com"], d["inertia"], body) for body, d in data["links"].items())
+    links = tuple(LinkInertial(d["mass"], d["com"], d["inertia"], body, degenerate=True)
+                  for body, d in data["links"].items())
     act = data.get("actuation")
     if not act:
         return links, None

@@ -117,6 +117,9 @@ class PSM:
                  actuation: Actuation | None = None, backend: str = "auto", parameters: Any = None,
                  tool: str | None = None, tool_length: float | None = None) -> None:
         self.arm = self._arm(arm, bodies)
+        named = parameters if parameters is not None else links
+        if isinstance(named, str) and named in self.arm.parameter_sets and self.arm.parameter_sets[named].arm:
+            self.arm = load_arm(self.arm.parameter_sets[named].arm)   # a set that comes with its own arm
         self.geometry = self._geometry(geometry)
         m = self.arm.n_actuated
         self._m = m
