@@ -474,16 +474,6 @@ def _cli(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "dvrk_model", *args], capture_output=True, text=True, timeout=300)
 
 
-def _has_arm_cli() -> bool:
-    import importlib.util
-
-    return importlib.util.find_spec("dvrk_model.__main__") is not None
-
-
-needs_cli = pytest.mark.skipif(not _has_arm_cli(), reason="python -m dvrk_model with --arm/--tool-length not there yet")
-
-
-@needs_cli
 def test_cli_refuses_a_wrong_generation_tool(tmp_path):
     out = tmp_path / "x.urdf"
     r = _cli("urdf", "--arm", "si", "--tool", "LARGE_NEEDLE_DRIVER_400006", "-o", str(out))
@@ -491,7 +481,6 @@ def test_cli_refuses_a_wrong_generation_tool(tmp_path):
     assert not out.exists()
 
 
-@needs_cli
 def test_cli_tool_length_sets_the_insertion_offset(tmp_path):
     """--tool-length L: the exported URDF's tool tip at the controller's values is tool_pose's with that length
     (the controller's chain with a roll row of d = L)."""
