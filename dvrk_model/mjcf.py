@@ -663,8 +663,10 @@ def mjcf_string(arm: PSM | None = None, *, rigid: bool = False, formulation: str
         "The parallelogram is folded into a 3-DoF polar tree with the same kinetic and potential energy "
         f"(part kinds: {', '.join(kinds)}; see dvrk_model.mjcf). Folded parts are not drawn: they are not "
         "where the real bodies are. " + ("Rigid body only (rigid=True: no friction, no rotor inertia). " if rigid else "")))
-    ET.SubElement(root, "compiler", angle="radian", autolimits="true", inertiafromgeom="false", boundmass="1e-12",
-                  boundinertia="1e-15")   # MuJoCo refuses massless moving bodies and point masses (named sets have them)
+    # MuJoCo refuses massless moving bodies and point masses (named sets have them): bound them, only then
+    bound = ({"boundmass": "1e-12", "boundinertia": "1e-15"} if any(
+        link.mass == 0 or np.linalg.eigvalsh(link.inertia)[0] <= 0 for link in arm.links) else {})
+    ET.SubElement(root, "compiler", angle="radian", autolimits="true", inertiafromgeom="false", **bound)
     ET.SubElement(root, "option", gravity=_vec(X @ arm.g0))
     default = ET.SubElement(root, "default")
     ET.SubElement(default, "geom", type="cylinder", contype="0", conaffinity="0", group="1",

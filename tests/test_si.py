@@ -499,3 +499,20 @@ def test_cli_tool_length_sets_the_insertion_offset(tmp_path):
         ref = dvrk.tool_pose(q, arm="si", tool_length=0.45)
         assert np.max(np.abs(T[:3, 3] - ref[:3, 3])) < EXACT
         assert np.max(np.abs(ref - controller_frame4(q, 0.45))) < EXACT
+
+
+# =============================================================================================
+# the check's rows for the Si arm
+# =============================================================================================
+def test_check_rows_pass_for_the_si_arm():
+    """Every row of ``python -m dvrk_model check --arm si`` (SPEC identities, Pinocchio with and without
+    mimic joints, yourdfpy, MuJoCo) on the default (dvrk-gc) set; few samples here, the CLI runs 100."""
+    pytest.importorskip("yourdfpy")
+    pytest.importorskip("mujoco")
+    from dvrk_model.check import run_checks
+
+    rows = run_checks(PSM(arm="si", backend="newton-euler"), None, 4, 0, False)
+    names = " ".join(r.name for r in rows)
+    assert all(r.passed for r in rows), [r.name for r in rows if not r.passed]
+    assert "pin mimic" in names and "pin tree" in names and "yourdfpy" in names and "MuJoCo" in names
+    assert len(rows) == 39
