@@ -36,7 +36,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ._cli import OneLineParser, finite_float, positive_float
+from ._cli import OneLineParser, add_arm_arguments, arm_from_args, finite_float, positive_float
 from ._io import atomic_open
 from ._validate import as_float_array
 from .model import ACTUATED, BODY_SETS, N_ACTUATED, N_CHAIN, TOOL_BODY, UNITS, Body
@@ -124,7 +124,7 @@ def body_colors(bodies: Sequence[Body]) -> tuple[str, ...]:
 def body_label(bodies: Sequence[Body], k: int) -> str:
     """Legend text of body ``k``: name, joint type and coupling, e.g. ``"pitch_top (R, −pitch)"``."""
     b = bodies[k]
-    terms = [("+" if c > 0 else "−") + ("" if abs(c) == 1 else f"{abs(c):g}·") + ACTUATED[j]
+    terms = [("+" if c > 0 else "−") + ("" if abs(c) == 1 else f"{float(abs(c)):g}·") + ACTUATED[j]
              for j, c in enumerate(b.coupling) if c != 0]
     return f"{b.name} ({b.joint}, {' '.join(terms) if terms else 'fixed'})"
 
@@ -281,8 +281,9 @@ def main(argv: list[str] | None = None) -> int:
                         + f" (insertion past the RCM; default {' '.join(f'{x:g}' for x in default_q)})")
     p.add_argument("-o", "--output", required=True, help="image file (.png, .pdf, .svg)")
     p.add_argument("--view", nargs="+", choices=VIEWS, default=["3d"], help="one panel per view (default 3d)")
-    p.add_argument("--bodies", choices=BODY_SETS, default="dvrk",
+    p.add_argument("--bodies", choices=BODY_SETS, default=None,
                    help="dvrk: the real mechanism's bodies (default); notes: the notes' 5-link chain")
+    add_arm_arguments(p)   # --arm, --params, --tool, --tool-length
     p.add_argument("--geometry", type=finite_float, nargs=4, default=None, metavar=("B", "E", "SIGMA", "GAMMA"),
                    help="arm geometry [m, m, rad, rad] (default: SPEC §11)")
     p.add_argument("--g0", type=finite_float, nargs=3, default=None, metavar=("GX", "GY", "GZ"),
@@ -296,10 +297,11 @@ def main(argv: list[str] | None = None) -> int:
         from ._io import check_output_path
 
         check_output_path(args.output)
-        geometry = Geometry(*args.geometry) if args.geometry else Geometry()
         # no dynamics are drawn: the hand-written evaluator needs nothing generated
-        psm = PSM(geometry, g0=DEFAULT_G0 if args.g0 is None else args.g0, bodies=args.bodies,
-                  backend="newton-euler")
+        psm = arm_from_args(args, backend="newton-euler", bodies=args.bodies or (None if args.arm else "dvrk"))
+        if args.geometry or args.g0 is not None:
+            psm = psm._replace(geometry=Geometry(*args.geometry) if args.geometry else psm.geometry,
+                               g0=psm.g0 if args.g0 is None else args.g0)
         fig = draw_arm(psm, args.qbar, views=args.view, triad=args.triad, elev=args.elev, azim=args.azim)
         save_figure(fig, args.output)
     except (ValueError, OSError) as exc:

@@ -176,7 +176,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ._cli import OneLineParser
+from ._cli import OneLineParser, add_arm_arguments, arm_from_args
 from ._io import atomic_write_text
 from .dh import frame_jacobian
 from .dvrk import SIGNS, X, affine_map, tool_length_of
@@ -509,7 +509,7 @@ def _segment(arm: PSM, k: int, F0: np.ndarray) -> tuple[np.ndarray, np.ndarray] 
     body = arm.bodies[k]
     Tk = F0[k + 1]
     if body.joint == "P":
-        length = tool_length_of() if k == TOOL_BODY else STAGE_RANGE
+        length = tool_length_of(arm=arm) if k == TOOL_BODY else STAGE_RANGE
         return np.array([0.0, 0.0, -length]), np.zeros(3)
     start = (inverse(Tk) @ np.append(F0[body.parent + 1][:3, 3], 1.0))[:3]
     if np.linalg.norm(start) < 1e-9:
@@ -595,14 +595,14 @@ def fold(arm: PSM, formulation: str = "folded") -> Folding:
 # ---- writing ----------------------------------------------------------------------------------
 def _limits_u(arm: PSM) -> tuple[np.ndarray, np.ndarray]:
     """Position limits in the dVRK's joint values u = S (q̄ − s), rounded to 12 decimals."""
-    S, s = affine_map()
+    S, s = affine_map(arm=arm)
     a, b = (arm.limits.lower - s) @ S, (arm.limits.upper - s) @ S
     return np.round(np.minimum(a, b), 12) + 0.0, np.round(np.maximum(a, b), 12) + 0.0
 
 
-def _u_home() -> np.ndarray:
+def _u_home(arm: Any = "classic") -> np.ndarray:
     """The dVRK joint values at home (q̄ = 0): ``−S s``."""
-    S, s = affine_map()
+    S, s = affine_map(arm=arm)
     return np.round(-(S @ s), 12) + 0.0
 
 
@@ -648,7 +648,7 @@ def mjcf_string(arm: PSM | None = None, *, rigid: bool = False, formulation: str
     g = arm.geometry
     S = np.asarray(SIGNS, dtype=float)
     lower, upper = _limits_u(arm)
-    u0 = _u_home()
+    u0 = _u_home(arm)
     act = arm.actuation
     X4 = np.eye(4)
     X4[:3, :3] = X
@@ -804,7 +804,7 @@ class MujocoArm:
             raise ValueError(f"MuJoCo joints {free} are neither actuated nor held to an actuated joint")
         if model.nq != model.nv:
             raise ValueError(f"expected hinge and slide joints only; got nq = {model.nq}, nv = {model.nv}")
-        self.S, self.s = affine_map()
+        self.S, self.s = affine_map(arm=arm)
 
     # state ------------------------------------------------------------------------------------
     def set_state(self, qbar: Any, qbar_d: Any) -> None:
@@ -1209,7 +1209,7 @@ def main(argv: list[str] | None = None) -> int:
                            description="Write the MJCF (MuJoCo) model of the dVRK PSM without wrist, folded so that "
                                        "MuJoCo's dynamics equal the package's.")
     parser.add_argument("-o", "--output", help="MJCF file to write (atomically)")
-    parser.add_argument("--params", metavar="FILE", help="parameter file (TOML or JSON); default SPEC §11")
+    add_arm_arguments(parser)   # --arm, --params, --tool, --tool-length
     parser.add_argument("--rigid", action="store_true",
                         help="leave out joint friction and rotor inertia (damping, frictionloss, armature, offsets)")
     parser.add_argument("--formulation", choices=FORMULATIONS, default="folded",
@@ -1230,12 +1230,7 @@ def main(argv: list[str] | None = None) -> int:
         for out in (args.output, args.render):
             if out:
                 check_output_path(out, inputs=[args.params] if args.params else [])
-        if args.params:
-            from .params import load_params
-
-            arm = load_params(args.params)
-        else:
-            arm = PSM(backend="newton-euler")
+        arm = arm_from_args(args, backend="newton-euler")
         if args.output:
             fd = fold(arm, args.formulation)
             path = write_mjcf(args.output, arm, rigid=args.rigid, formulation=args.formulation)

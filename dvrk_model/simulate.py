@@ -1233,7 +1233,7 @@ def _fmt(values: Sequence[float]) -> str:
 
 
 def _parser() -> argparse.ArgumentParser:
-    from ._cli import OneLineParser, finite_float, positive_float
+    from ._cli import OneLineParser, add_arm_arguments, finite_float, positive_float
 
     joints = ", ".join(f"{n} [{u}]" for n, u in zip(ACTUATED, UNITS))
     p = OneLineParser(prog="python -m dvrk_model.simulate",
@@ -1268,9 +1268,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="dynamics backend (default auto: the fastest the installation has, PSM(backend='auto'))")
     p.add_argument("--bodies", choices=BODY_SETS, default=None,
                    help="the arm's bodies: dvrk (the real mechanism, default) or notes (the notes' 5-link chain)")
-    p.add_argument("--params", metavar="FILE", default=None,
-                   help="parameter file (TOML/JSON, dvrk_model.params): geometry, bodies, inertials, friction, "
-                        "limits, g0")
+    add_arm_arguments(p)   # --arm, --params (a file: geometry, bodies, inertials, friction, limits, g0), --tool(-length)
     p.add_argument("--no-gravity", action="store_true", help="g0 = 0")
     p.add_argument("--g0", type=finite_float, nargs=3, default=None, metavar=("GX", "GY", "GZ"),
                    help=f"gravity in frame 0 [m/s²] (default: the parameter file's, else {_fmt(DEFAULT_G0)})")
@@ -1286,18 +1284,14 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _plant(args: argparse.Namespace) -> PSM:
-    """The simulated arm from ``--params``, ``--bodies``, ``--g0``, ``--no-gravity``."""
-    backend = args.backend if args.backend in PSM_BACKENDS else "auto"
-    if args.params is not None:
-        from .params import load_params
+    """The simulated arm from ``--arm``, ``--params``, ``--tool``/``--tool-length``, ``--bodies``, ``--g0``, ``--no-gravity``."""
+    from ._cli import arm_from_args
 
-        arm = load_params(args.params)
-    else:
-        arm = PSM(bodies=args.bodies or "dvrk", backend=backend)
+    backend = args.backend if args.backend in PSM_BACKENDS else "auto"
+    arm = arm_from_args(args, backend=backend, bodies=args.bodies or (None if args.arm else "dvrk"))
     if args.no_gravity or args.g0 is not None:
         g0 = (0.0, 0.0, 0.0) if args.no_gravity else args.g0
-        arm = PSM(arm.geometry, arm.links, g0, arm.limits, bodies=arm.body_set, actuation=arm.actuation,
-                  backend=backend)
+        arm = arm._replace(g0=g0, backend=backend)
     return arm
 
 

@@ -184,6 +184,18 @@ def test_tool_pose_with_needle_driver_420117_roll_row():
     assert np.min(np.linalg.norm(T[:, :3, 3] - classic[:, :3, 3], axis=-1)) > 0.05 - 1e-12
 
 
+def test_a_psm_carries_its_tool_and_joint_map():
+    rng = np.random.default_rng(32)
+    q = random_q(rng, 50)
+    arm = PSM(arm="si", tool="NEEDLE_DRIVER_420117")
+    ref = np.array([controller_frame4(qi, 0.4532) for qi in q])
+    assert np.max(np.abs(dvrk.tool_pose(q, arm=arm) - ref)) < EXACT
+    # frames: the package's frames in the controller's base; the last (the tool tip) is frame 4 turned by Y
+    F = dvrk.frames(q, arm=arm)
+    assert np.max(np.abs(F[:, -1] @ np.diag([-1.0, -1.0, 1.0, 1.0]) - ref)) < EXACT
+    assert abs(dvrk.limits(arm=arm).lower[2] - (0.4532 - SI_L)) < EXACT
+
+
 def test_si_and_classic_default_instruments_give_the_same_tip():
     """0.4826 − 0.467 = 0.4318 − 0.4162 = 0.0156 m: the two arms' default instruments put the tip at the
     same place for the same controller values (the maps differ in their insertion offsets)."""
