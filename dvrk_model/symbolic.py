@@ -20,7 +20,7 @@ real mechanism's tree, default; ``"notes"``: the notes' chain)
 ``Ȳ = Aᵀ Y``                               the rigid-body regressor, ``τ̄ = Ȳ π``:
                                             :func:`dvrk_model.newton_euler.regressor` on symbols.
 
-Parameters stay symbolic, in the order of :func:`dvrk_model.codegen.parameter_names`:
+Parameters stay symbolic, in the order of :func:`dvrk_model.parameter_layout.parameter_names`:
 the geometry ``b, e, σ, γ`` [m, m, rad, rad]; the arm's p = 10 n + 12 linear parameters
 in :attr:`dvrk_model.PSM.parameter_names` order (per body the 10 standard parameters
 about the body frame's origin in its DH frame, SPEC §13 — ``yaw_link.m`` is the symbol
@@ -73,9 +73,9 @@ from sympy.polys.rings import PolyElement, ring
 
 from ._cli import OneLineParser, positive_float
 from ._io import atomic_write_text
-from .codegen import G0_NAMES, GEOMETRY_NAMES, parameter_names, symbol_name
 from .model import ACTUATED, BODY_SETS, N_ACTUATED, Body, psm_bodies
 from .newton_euler import N_BODY_PARAMETERS, regressor, rnea
+from .parameter_layout import G0_NAMES, GEOMETRY_NAMES, parameter_names, symbol_name
 
 __all__ = [
     "ClosedForms",
@@ -113,7 +113,7 @@ class Symbols:
     ``bodies``: :func:`dvrk_model.model.psm_bodies` of the symbolic geometry (rows are
     SymPy expressions with exact π). ``qbar = (q1, …)`` [rad, rad, m], ``qbar_d = (qd1, …)``,
     ``qbar_dd = (qdd1, …)``: one per actuated joint. ``params``: every parameter, named
-    ``names`` (:func:`dvrk_model.codegen.parameter_names`; a symbol's name is the parameter's
+    ``names`` (:func:`dvrk_model.parameter_layout.parameter_names`; a symbol's name is the parameter's
     with ``.`` replaced by ``_``). Arranged as the Newton–Euler arguments: :attr:`pi` (n, 10),
     :attr:`g0` (3,), both numpy object arrays.
     """
