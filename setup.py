@@ -7,6 +7,12 @@ optional: when there is no working C compiler (e.g. ``CC=false pip install .``) 
 headers, the failure is reported and the package installs without it — the dynamics then run
 on the numpy path of the generated code, and the package says so once at run time.
 
+The batched kernels are vectorised (``psm_dynamics_simd.c``, included by the extension once per
+vector path: baseline, AVX2+FMA and AVX-512F on x86-64, each with its own target attribute), and
+the path is chosen at run time from the CPU's features, so the default build is portable: no
+``-march`` flag. Flags: ``-O3 -fno-math-errno`` (never ``-ffast-math``: it would assume finite
+numbers and break the non-finite checks).
+
 Environment: ``DVRK_MODEL_NO_EXTENSION=1`` skips the extension; ``DVRK_MODEL_NATIVE=1`` adds
 ``-march=native`` (faster on the build machine, not portable to older CPUs).
 """
@@ -56,13 +62,13 @@ def _extensions() -> list[Extension]:
     if os.environ.get("DVRK_MODEL_NO_EXTENSION"):
         return []
     posix = os.name == "posix"
-    args = ["-O3"] if posix else ["/O2"]
+    args = ["-O3", "-fno-math-errno"] if posix else ["/O2"]
     if posix and os.environ.get("DVRK_MODEL_NATIVE"):
         args.append("-march=native")
     return [Extension(
         "dvrk_model.generated._psm_dynamics",
         sources=[os.path.join(GENERATED, "psm_dynamics_ext.c")],
-        depends=[os.path.join(GENERATED, n) for n in ("psm_dynamics.c", "psm_dynamics.h")],
+        depends=[os.path.join(GENERATED, n) for n in ("psm_dynamics.c", "psm_dynamics.h", "psm_dynamics_simd.c")],
         include_dirs=[GENERATED],
         extra_compile_args=args,
         libraries=["m", "pthread"] if posix else [],

@@ -119,9 +119,26 @@ def test_check_mode_detects_stale_files(tmp_path, capsys):
 
 
 def test_bad_out_dir_exits_2(tmp_path, capsys):
-    assert codegen.main(["--out-dir", str(tmp_path / "missing"), "--quiet"]) == 2
+    """A missing parent, a file, or --check of a missing folder: one line with the program's prefix, exit 2."""
+    prog = "python -m dvrk_model.codegen: error: "
+    assert codegen.main(["--out-dir", str(tmp_path / "no" / "such"), "--quiet"]) == 2
     err = capsys.readouterr().err
-    assert "is not an existing folder" in err and "Traceback" not in err
+    assert err.startswith(prog) and "parent folder" in err and err.count("\n") == 1 and "Traceback" not in err
+    (tmp_path / "file").write_text("x")
+    assert codegen.main(["--out-dir", str(tmp_path / "file"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(prog) and "is not a folder" in err
+    assert codegen.main(["--out-dir", str(tmp_path / "missing"), "--check", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(prog) and "does not exist" in err
+    assert not (tmp_path / "missing").exists() and not (tmp_path / "no").exists()
+
+
+def test_out_dir_is_created(tmp_path):
+    """A missing --out-dir whose parent exists is created and filled."""
+    out = tmp_path / "fresh"
+    assert codegen.main(["--out-dir", str(out), "--quiet"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == sorted(GENERATED_FILES)
 
 
 def test_summary_reports_times_ops_and_sizes(tmp_path, capsys):

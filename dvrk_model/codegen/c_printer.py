@@ -186,6 +186,13 @@ def _ext_source(codes: Sequence[_Code], source_sha: str) -> str:
         call = ", ".join(f"j->s[{a}] + i * j->step[{a}]" for a in range(na))
         ev, kk = ("regressor_select", "j->self") if reg else (f"psm_{name}_eval", f"j->self->k_{name}")
         cases += [f"    case {i}:",
+                  "#if PSM_HAVE_SIMD",
+                  "        if (j->simd > 0) {",
+                  f"            j->bad += simd_blocks(j->simd)[{i}](j->i0, j->i1, j->s, j->step, j->self->k_{name}, j->out,",
+                  "                                                j->self->cols, j->self->ncols);",
+                  "            break;",
+                  "        }",
+                  "#endif",
                   "        for (i = j->i0; i < j->i1; ++i)",
                   f"            j->bad += {ev}({call}, {kk}, j->out + i * ({size.replace('self', 'j->self')})) != 0;",
                   "        break;"]

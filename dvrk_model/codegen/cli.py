@@ -26,9 +26,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
     args = ap.parse_args(argv)
     out = Path(args.out_dir)
-    if not out.is_dir():
-        print(f"error: --out-dir {str(out)!r} is not an existing folder", file=sys.stderr)
+    prog = ap.prog
+    if out.exists() and not out.is_dir():
+        print(f"{prog}: error: --out-dir {str(out)!r} is not a folder", file=sys.stderr)
         return 2
+    if not out.exists():
+        if args.check:
+            print(f"{prog}: error: --out-dir {str(out)!r} does not exist (nothing to check)", file=sys.stderr)
+            return 2
+        if not out.parent.is_dir():
+            print(f"{prog}: error: --out-dir {str(out)!r}: its parent folder {str(out.parent)!r} does not exist",
+                  file=sys.stderr)
+            return 2
+        try:
+            out.mkdir()
+        except OSError as exc:
+            print(f"{prog}: error: cannot create --out-dir {str(out)!r}: {exc.strerror or exc}", file=sys.stderr)
+            return 2
     t = time.perf_counter()
     files, stats = generate(progress=not args.quiet and sys.stderr.isatty())
     total = time.perf_counter() - t
@@ -36,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
         stale = [n for n, text in files.items()
                  if not (out / n).is_file() or (out / n).read_bytes() != text.encode("utf-8")]
         if stale:
-            print(f"stale generated files in {out}: {', '.join(stale)} "
+            print(f"{prog}: stale generated files in {out}: {', '.join(stale)} "
                   "(the arm's definition or the generator changed; regenerate with `python -m dvrk_model.codegen`)",
                   file=sys.stderr)
             return 1
@@ -44,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
         try:       # the set is replaced as a whole or not at all (rolled back on failure or Ctrl-C)
             atomic_write_files({out / name: text for name, text in files.items()})
         except (OSError, ValueError) as exc:
-            print(f"error: cannot write into {str(out)!r}: {exc}", file=sys.stderr)
+            print(f"{prog}: error: cannot write into {str(out)!r}: {exc}", file=sys.stderr)
             return 2
     if not args.quiet:
         for k, v in stats["timings"].items():

@@ -11,6 +11,7 @@ from .c_printer import _C_OUT, _c_sources, _ext_source
 from .generator import _cse, _kernels, _ops_of
 from .python_printer import _python_module
 from .runtime import GENERATED_FILES, TREE
+from .simd_printer import simd_source
 
 __all__ = ["generate"]
 
@@ -51,11 +52,13 @@ def generate(*, progress: bool = False, bodies: str = TREE) -> tuple[dict[str, s
         bar.set_postfix_str("print")
         t = time.perf_counter()
         c, h = _c_sources(codes, s)
-        sha = hashlib.sha256((c + "\0" + h).encode("utf-8")).hexdigest()
+        simd = simd_source(codes, s)
+        unsigned = _ext_source(codes, "")            # the extension's own text counts too
+        sha = hashlib.sha256("\0".join((c, h, simd, unsigned)).encode("utf-8")).hexdigest()
         py = _python_module(codes, s, sha)
         ext = _ext_source(codes, sha)
         stats["timings"]["print"] = time.perf_counter() - t
         bar.update()
-    files = dict(zip(GENERATED_FILES, (py, c, h, ext)))
+    files = dict(zip(GENERATED_FILES, (py, c, h, ext, simd)))
     _cache[s] = (dict(files), dict(stats))
     return files, stats

@@ -254,9 +254,10 @@ def _check_atoms(name: str, exprs: Sequence[Any]) -> None:
 
 def _flops(exprs: Sequence[Any]) -> dict[str, int]:
     """Floating-point operations of the printed code: adds (incl. subtractions), multiplications
-    (incl. negations and the products of small powers), divisions, and cos/sin/sign calls."""
+    (incl. the products of small powers), divisions, negations (a sign flip, or folded into a
+    subtraction: not a flop), and cos/sin/sign calls. ``x * y**-1`` is one division, no product."""
     import sympy as sp
-    out = {"add": 0, "mul": 0, "div": 0, "trig": 0, "sign": 0}
+    out = {"add": 0, "mul": 0, "div": 0, "neg": 0, "trig": 0, "sign": 0}
 
     def walk(ex: Any) -> None:                         # the tree as printed (cse left no repeats in it)
         if ex.is_Atom:
@@ -264,7 +265,10 @@ def _flops(exprs: Sequence[Any]) -> dict[str, int]:
         if ex.is_Add:
             out["add"] += len(ex.args) - 1
         elif ex.is_Mul:
-            out["mul"] += len(ex.args) - 1
+            factors = [a for a in ex.args if a is not sp.S.NegativeOne]
+            out["neg"] += len(factors) < len(ex.args)
+            recips = sum(1 for a in factors if a.is_Pow and a.exp == -1)
+            out["mul"] += max(0, len(factors) - 1 - (recips if recips < len(factors) else recips - 1))
         elif ex.is_Pow:
             n = int(ex.exp)
             if n < 0:

@@ -31,7 +31,7 @@ TREE = "dvrk"
 #: Layout version of the generated files; a module of another version is stale.
 FORMAT = 2
 GENERATED_DIR = Path(__file__).resolve().parent.parent / "generated"
-GENERATED_FILES = ("psm_dynamics.py", "psm_dynamics.c", "psm_dynamics.h", "psm_dynamics_ext.c")
+GENERATED_FILES = ("psm_dynamics.py", "psm_dynamics.c", "psm_dynamics.h", "psm_dynamics_ext.c", "psm_dynamics_simd.c")
 #: default states per thread before a batch is split (the measured crossover, docs/benchmark.md)
 MIN_BATCH_PER_THREAD = 1024
 _MODULE = "dvrk_model.generated.psm_dynamics"

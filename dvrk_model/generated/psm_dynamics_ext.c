@@ -15,6 +15,8 @@
  *
  * set_num_threads(k), get_num_threads(), set_min_batch_per_thread(n): threads are used when
  * n >= 2 * min_batch_per_thread (then at most n / min_batch_per_thread of them).
+ * set_simd(name), get_simd(), simd_paths(): the vector path of the batched calls ("auto", the best
+ * this CPU runs, at import; "scalar", "baseline", "avx2", "avx512" as available).
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -33,7 +35,128 @@
 
 #include "psm_dynamics.c"
 
-#define PSM_SOURCE_SHA256 "0ff1c4f3e358333336c81ff126b158698086e629f03c25b82d2d7b12e7ddafe7"
+#define PSM_SOURCE_SHA256 "af347c134c5f18b8a67a18b0e0da9b31fb092f20221d2379b13868512f887ef6"
+
+/* ---- the vectorised batched kernels (psm_dynamics_simd.c), one copy per vector path ----------
+ * baseline: the compiler's default target (SSE2 on x86-64; the portable vector code elsewhere);
+ * avx2: AVX2 + FMA; avx512: AVX-512F (x86 only, each compiled with its target attribute, so no
+ * -march flag is needed and the module loads on any x86-64). The path is chosen at import from
+ * the CPU's features (set_simd() overrides it; "scalar" is the one-state-at-a-time loop). */
+#if (defined(__GNUC__) || defined(__clang__)) && !defined(DVRK_MODEL_NO_SIMD)
+#define PSM_HAVE_SIMD 1
+#pragma GCC diagnostic ignored "-Wpsabi"      /* static functions: the vector ABI notes do not apply */
+#define PSM_CAT_(a, b) a##_##b
+#define PSM_CAT(a, b) PSM_CAT_(a, b)
+#define PSM_FN(name) PSM_CAT(name, PSM_PATH)
+typedef long (*psm_block_fn)(long, long, const double *const *, const long *, const double *, double *, const int *, int);
+
+typedef double psm_v_baseline __attribute__((vector_size(32)));
+typedef unsigned long long psm_vu_baseline __attribute__((vector_size(32)));
+#define PSM_PATH baseline
+#define PSM_W 4
+#define PSM_V psm_v_baseline
+#define PSM_VU psm_vu_baseline
+#include "psm_dynamics_simd.c"
+#undef PSM_PATH
+#undef PSM_W
+#undef PSM_V
+#undef PSM_VU
+
+#if defined(__x86_64__) || defined(__i386__)
+#define PSM_HAVE_X86_PATHS 1
+#if defined(__clang__)
+#pragma clang attribute push (__attribute__((target("avx2,fma"))), apply_to = function)
+#else
+#pragma GCC push_options
+#pragma GCC target("avx2,fma")
+#endif
+typedef double psm_v_avx2 __attribute__((vector_size(32)));
+typedef unsigned long long psm_vu_avx2 __attribute__((vector_size(32)));
+#define PSM_PATH avx2
+#define PSM_W 4
+#define PSM_V psm_v_avx2
+#define PSM_VU psm_vu_avx2
+#include "psm_dynamics_simd.c"
+#undef PSM_PATH
+#undef PSM_W
+#undef PSM_V
+#undef PSM_VU
+#if defined(__clang__)
+#pragma clang attribute pop
+#pragma clang attribute push (__attribute__((target("avx512f"))), apply_to = function)
+#else
+#pragma GCC pop_options
+#pragma GCC push_options
+#pragma GCC target("avx512f")
+#endif
+typedef double psm_v_avx512 __attribute__((vector_size(64)));
+typedef unsigned long long psm_vu_avx512 __attribute__((vector_size(64)));
+#define PSM_PATH avx512
+#define PSM_W 8
+#define PSM_V psm_v_avx512
+#define PSM_VU psm_vu_avx512
+#include "psm_dynamics_simd.c"
+#undef PSM_PATH
+#undef PSM_W
+#undef PSM_V
+#undef PSM_VU
+#if defined(__clang__)
+#pragma clang attribute pop
+#else
+#pragma GCC pop_options
+#endif
+#else
+#define PSM_HAVE_X86_PATHS 0
+#endif
+#else
+#define PSM_HAVE_SIMD 0
+#define PSM_HAVE_X86_PATHS 0
+#endif
+
+/* the vector paths: index 0 is the scalar loop */
+static const char *const simd_names[4] = {"scalar", "baseline", "avx2", "avx512"};
+static int simd_path = 0;        /* the path the batched calls take */
+
+static int simd_supported(int path)
+{
+    if (path == 0)
+        return 1;
+    if (!PSM_HAVE_SIMD)
+        return 0;
+    if (path == 1)
+        return 1;
+#if PSM_HAVE_X86_PATHS
+    __builtin_cpu_init();
+    if (path == 2)
+        return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+    if (path == 3)
+        return __builtin_cpu_supports("avx512f");
+#endif
+    return 0;
+}
+
+static int simd_best(void)
+{
+    int p;
+    for (p = 3; p > 0; --p)
+        if (simd_supported(p))
+            return p;
+    return 0;
+}
+
+#if PSM_HAVE_SIMD
+static const psm_block_fn *simd_blocks(int path)
+{
+#if PSM_HAVE_X86_PATHS
+    if (path == 3)
+        return psm_blocks_avx512;
+    if (path == 2)
+        return psm_blocks_avx2;
+#endif
+    (void)path;
+    return psm_blocks_baseline;
+}
+#endif
 
 #define PSM_MAX_THREADS 256
 
@@ -147,6 +270,7 @@ static int regressor_select(const double *s0, const double *s1, const double *s2
 typedef struct {
     const Kernels *self;
     int kernel;
+    int simd;                       /* the vector path (0: the scalar loop) */
     long i0, i1;
     const double *s[3];
     long step[3];
@@ -159,34 +283,90 @@ static void run_range(Job *j)
     long i;
     switch (j->kernel) {
     case 0:
+#if PSM_HAVE_SIMD
+        if (j->simd > 0) {
+            j->bad += simd_blocks(j->simd)[0](j->i0, j->i1, j->s, j->step, j->self->k_rnea, j->out,
+                                                j->self->cols, j->self->ncols);
+            break;
+        }
+#endif
         for (i = j->i0; i < j->i1; ++i)
             j->bad += psm_rnea_eval(j->s[0] + i * j->step[0], j->s[1] + i * j->step[1], j->s[2] + i * j->step[2], j->self->k_rnea, j->out + i * (PSM_NQ)) != 0;
         break;
     case 1:
+#if PSM_HAVE_SIMD
+        if (j->simd > 0) {
+            j->bad += simd_blocks(j->simd)[1](j->i0, j->i1, j->s, j->step, j->self->k_gravity, j->out,
+                                                j->self->cols, j->self->ncols);
+            break;
+        }
+#endif
         for (i = j->i0; i < j->i1; ++i)
             j->bad += psm_gravity_eval(j->s[0] + i * j->step[0], j->self->k_gravity, j->out + i * (PSM_NQ)) != 0;
         break;
     case 2:
+#if PSM_HAVE_SIMD
+        if (j->simd > 0) {
+            j->bad += simd_blocks(j->simd)[2](j->i0, j->i1, j->s, j->step, j->self->k_velocity_term, j->out,
+                                                j->self->cols, j->self->ncols);
+            break;
+        }
+#endif
         for (i = j->i0; i < j->i1; ++i)
             j->bad += psm_velocity_term_eval(j->s[0] + i * j->step[0], j->s[1] + i * j->step[1], j->self->k_velocity_term, j->out + i * (PSM_NQ)) != 0;
         break;
     case 3:
+#if PSM_HAVE_SIMD
+        if (j->simd > 0) {
+            j->bad += simd_blocks(j->simd)[3](j->i0, j->i1, j->s, j->step, j->self->k_mass_matrix, j->out,
+                                                j->self->cols, j->self->ncols);
+            break;
+        }
+#endif
         for (i = j->i0; i < j->i1; ++i)
             j->bad += psm_mass_matrix_eval(j->s[0] + i * j->step[0], j->self->k_mass_matrix, j->out + i * (PSM_NQ * PSM_NQ)) != 0;
         break;
     case 4:
+#if PSM_HAVE_SIMD
+        if (j->simd > 0) {
+            j->bad += simd_blocks(j->simd)[4](j->i0, j->i1, j->s, j->step, j->self->k_coriolis, j->out,
+                                                j->self->cols, j->self->ncols);
+            break;
+        }
+#endif
         for (i = j->i0; i < j->i1; ++i)
             j->bad += psm_coriolis_eval(j->s[0] + i * j->step[0], j->s[1] + i * j->step[1], j->self->k_coriolis, j->out + i * (PSM_NQ * PSM_NQ)) != 0;
         break;
     case 5:
+#if PSM_HAVE_SIMD
+        if (j->simd > 0) {
+            j->bad += simd_blocks(j->simd)[5](j->i0, j->i1, j->s, j->step, j->self->k_regressor, j->out,
+                                                j->self->cols, j->self->ncols);
+            break;
+        }
+#endif
         for (i = j->i0; i < j->i1; ++i)
             j->bad += regressor_select(j->s[0] + i * j->step[0], j->s[1] + i * j->step[1], j->s[2] + i * j->step[2], j->self, j->out + i * (PSM_NQ * j->self->ncols)) != 0;
         break;
     case 6:
+#if PSM_HAVE_SIMD
+        if (j->simd > 0) {
+            j->bad += simd_blocks(j->simd)[6](j->i0, j->i1, j->s, j->step, j->self->k_actuator_forces, j->out,
+                                                j->self->cols, j->self->ncols);
+            break;
+        }
+#endif
         for (i = j->i0; i < j->i1; ++i)
             j->bad += psm_actuator_forces_eval(j->s[0] + i * j->step[0], j->s[1] + i * j->step[1], j->s[2] + i * j->step[2], j->self->k_actuator_forces, j->out + i * (PSM_NQ)) != 0;
         break;
     case 7:
+#if PSM_HAVE_SIMD
+        if (j->simd > 0) {
+            j->bad += simd_blocks(j->simd)[7](j->i0, j->i1, j->s, j->step, j->self->k_forward_dynamics, j->out,
+                                                j->self->cols, j->self->ncols);
+            break;
+        }
+#endif
         for (i = j->i0; i < j->i1; ++i)
             j->bad += psm_forward_dynamics_eval(j->s[0] + i * j->step[0], j->s[1] + i * j->step[1], j->s[2] + i * j->step[2], j->self->k_forward_dynamics, j->out + i * (PSM_NQ)) != 0;
         break;
@@ -272,6 +452,7 @@ static PyObject *call_batch(Kernels *self, int kernel, int nstates, npy_intp nou
     memset(&job, 0, sizeof job);
     job.self = self;
     job.kernel = kernel;
+    job.simd = simd_path;
     job.out = batch_array(args[0], "out", n, nout, 1, &ostep);
     if (!job.out)
         return NULL;
@@ -655,7 +836,71 @@ static PyObject *set_min_batch_per_thread(PyObject *mod, PyObject *arg)
     Py_RETURN_NONE;
 }
 
+static PyObject *set_simd(PyObject *mod, PyObject *arg)
+{
+    const char *name = PyUnicode_Check(arg) ? PyUnicode_AsUTF8(arg) : NULL;
+    int p, want = -1;
+    (void)mod;
+    if (!name) {
+        PyErr_SetString(PyExc_TypeError, "set_simd takes a path name (str)");
+        return NULL;
+    }
+    if (strcmp(name, "auto") == 0)
+        want = simd_best();
+    for (p = 0; p < 4 && want < 0; ++p)
+        if (strcmp(name, simd_names[p]) == 0)
+            want = p;
+    if (want < 0 || !simd_supported(want)) {
+        char avail[64] = "";
+        for (p = 0; p < 4; ++p)
+            if (simd_supported(p)) {
+                strcat(avail, avail[0] ? ", " : "");
+                strcat(avail, simd_names[p]);
+            }
+        PyErr_Format(PyExc_ValueError, "%s path %R (this CPU and build have auto, %s)",
+                     want < 0 ? "no vector" : "cannot run the vector", arg, avail);
+        return NULL;
+    }
+    simd_path = want;
+    Py_RETURN_NONE;
+}
+
+static PyObject *get_simd(PyObject *mod, PyObject *unused)
+{
+    (void)mod;
+    (void)unused;
+    return PyUnicode_FromString(simd_names[simd_path]);
+}
+
+static PyObject *simd_paths(PyObject *mod, PyObject *unused)
+{
+    PyObject *out = PyList_New(0);
+    int p;
+    (void)mod;
+    (void)unused;
+    for (p = 0; out && p < 4; ++p)
+        if (simd_supported(p)) {
+            PyObject *s = PyUnicode_FromString(simd_names[p]);
+            if (!s || PyList_Append(out, s) < 0) {
+                Py_XDECREF(s);
+                Py_DECREF(out);
+                return NULL;
+            }
+            Py_DECREF(s);
+        }
+    if (!out)
+        return NULL;
+    {
+        PyObject *t = PyList_AsTuple(out);
+        Py_DECREF(out);
+        return t;
+    }
+}
+
 static PyMethodDef module_methods[] = {
+    {"set_simd", set_simd, METH_O, "Vector path of the batched calls: auto, scalar, baseline, avx2, avx512."},
+    {"get_simd", get_simd, METH_NOARGS, "The vector path of the batched calls."},
+    {"simd_paths", simd_paths, METH_NOARGS, "The vector paths this CPU and build can run."},
     {"set_num_threads", set_num_threads, METH_O, "Threads for large batches (1: none)."},
     {"get_num_threads", get_num_threads, METH_NOARGS, "Threads for large batches."},
     {"set_min_batch_per_thread", set_min_batch_per_thread, METH_O, "States per thread at least."},
@@ -674,6 +919,7 @@ PyMODINIT_FUNC PyInit__psm_dynamics(void)
     import_array();
     if (PyType_Ready(&KernelsType) < 0)
         return NULL;
+    simd_path = simd_best();
     m = PyModule_Create(&module_def);
     if (!m)
         return NULL;
@@ -688,7 +934,8 @@ PyMODINIT_FUNC PyInit__psm_dynamics(void)
         || PyModule_AddIntConstant(m, "NQ", PSM_NQ) < 0
         || PyModule_AddIntConstant(m, "N_PARAMS", PSM_N_PARAMS) < 0
         || PyModule_AddIntConstant(m, "N_LINEAR", PSM_N_LINEAR) < 0
-        || PyModule_AddIntConstant(m, "HAVE_THREADS", PSM_HAVE_THREADS) < 0) {
+        || PyModule_AddIntConstant(m, "HAVE_THREADS", PSM_HAVE_THREADS) < 0
+        || PyModule_AddIntConstant(m, "HAVE_SIMD", PSM_HAVE_SIMD) < 0) {
         Py_DECREF(m);
         return NULL;
     }
