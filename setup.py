@@ -10,8 +10,9 @@ on the numpy path of the generated code, and the package says so once at run tim
 The batched kernels are vectorised (``psm_dynamics_simd.c``, included by the extension once per
 vector path: baseline, AVX2+FMA and AVX-512F on x86-64, each with its own target attribute), and
 the path is chosen at run time from the CPU's features, so the default build is portable: no
-``-march`` flag. Flags: ``-O3 -fno-math-errno`` (never ``-ffast-math``: it would assume finite
-numbers and break the non-finite checks).
+``-march`` flag. Flags: ``-O3 -fno-math-errno -ffp-contract=off`` (no FMA contraction, so that the
+vector kernels round as the scalar ones; never ``-ffast-math``: it would assume finite numbers and
+break the non-finite checks).
 
 Environment: ``DVRK_MODEL_NO_EXTENSION=1`` skips the extension; ``DVRK_MODEL_NATIVE=1`` adds
 ``-march=native`` (faster on the build machine, not portable to older CPUs).
@@ -62,7 +63,7 @@ def _extensions() -> list[Extension]:
     if os.environ.get("DVRK_MODEL_NO_EXTENSION"):
         return []
     posix = os.name == "posix"
-    args = ["-O3", "-fno-math-errno"] if posix else ["/O2"]
+    args = ["-O3", "-fno-math-errno", "-ffp-contract=off"] if posix else ["/O2"]
     if posix and os.environ.get("DVRK_MODEL_NATIVE"):
         args.append("-march=native")
     return [Extension(

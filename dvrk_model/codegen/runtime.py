@@ -147,13 +147,15 @@ def default_threads() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-#: the vectorised paths of the compiled batched kernels, slowest first ("auto": the best this CPU runs)
-SIMD_PATHS = ("baseline", "avx2", "avx512")
+#: the paths of the compiled batched kernels, slowest first ("auto": the best this CPU runs): "scalar" is the
+#: one-state-at-a-time loop (today's single-call kernel), the others the vectorised kernels
+SIMD_PATHS = ("scalar", "baseline", "avx2", "avx512")
 
 
 def simd_path() -> str:
-    """The vector path asked for by ``DVRK_MODEL_SIMD`` (``auto`` when unset): ``auto``, ``baseline``
-    (SSE2 on x86-64, the portable C elsewhere), ``avx2`` (AVX2 + FMA) or ``avx512`` (AVX-512F)."""
+    """The path asked for by ``DVRK_MODEL_SIMD`` (``auto`` when unset): ``auto``, ``scalar`` (no
+    vectorisation), ``baseline`` (SSE2 on x86-64, the portable vector code elsewhere), ``avx2``
+    (AVX2 + FMA instructions) or ``avx512`` (AVX-512F)."""
     env = os.environ.get("DVRK_MODEL_SIMD", "").strip().lower()
     if env in ("", "auto"):
         return "auto"

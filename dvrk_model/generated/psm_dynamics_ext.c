@@ -35,7 +35,7 @@
 
 #include "psm_dynamics.c"
 
-#define PSM_SOURCE_SHA256 "af347c134c5f18b8a67a18b0e0da9b31fb092f20221d2379b13868512f887ef6"
+#define PSM_SOURCE_SHA256 "2676bff7b6d486e6fab2af83cdb6a7bf751c40445402c091808dddd58a6f343a"
 
 /* ---- the vectorised batched kernels (psm_dynamics_simd.c), one copy per vector path ----------
  * baseline: the compiler's default target (SSE2 on x86-64; the portable vector code elsewhere);
@@ -45,6 +45,14 @@
 #if (defined(__GNUC__) || defined(__clang__)) && !defined(DVRK_MODEL_NO_SIMD)
 #define PSM_HAVE_SIMD 1
 #pragma GCC diagnostic ignored "-Wpsabi"      /* static functions: the vector ABI notes do not apply */
+/* no FMA contraction: the vector kernels then round as the scalar ones do (the same operations in
+ * the same order; only sin/cos differ, by about an ulp), within 1e-13 of them. With contraction the
+ * gravity term, a sum of larger terms that cancel, moved by ~1e-13 of its size. */
+#if defined(__clang__)
+#pragma STDC FP_CONTRACT OFF
+#else
+#pragma GCC optimize("fp-contract=off")
+#endif
 #define PSM_CAT_(a, b) a##_##b
 #define PSM_CAT(a, b) PSM_CAT_(a, b)
 #define PSM_FN(name) PSM_CAT(name, PSM_PATH)
