@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import math
 import os
 import platform
 import re
@@ -90,6 +91,8 @@ class Report:
     subprocess: dict[str, Any] = field(default_factory=dict)
     targets: list[dict[str, Any]] = field(default_factory=list)
     ops: list[dict[str, Any]] = field(default_factory=list)
+    peak: dict[str, Any] = field(default_factory=dict)
+    head_to_head: dict[str, Any] = field(default_factory=dict)
 
 
 # ---- timing ---------------------------------------------------------------------------------------
@@ -484,6 +487,434 @@ def ops_rows(rows: list[Row], machine: dict[str, Any], cores: int, ext: Any) -> 
     return out
 
 
+# ---- the head-to-head: CasADi's generated C, Pinocchio, the machine's peak (issue 22) -------------
+#: states of the head-to-head batch, its interleaved rounds
+PEER_N = 10_000
+PEER_ROUNDS = 9
+#: the flags the package's extension is compiled with (setup.py), used for the peer and the probe too
+CFLAGS = ("-O3", "-fno-math-errno", "-ffp-contract=off")
+
+_PROBE_C = r"""
+#include <time.h>
+#define CH 12
+static double cpu(void) { struct timespec t; clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t); return t.tv_sec + 1e-9 * t.tv_nsec; }
+/* independent chains x = x * m + a: one multiplication and one addition (2 flops) per element and step */
+__attribute__((noinline, optimize("no-tree-vectorize"))) double probe_scalar(long steps, double *secs)
+{
+    double x[CH], s = 0.0; int c; long i; double t;
+    for (c = 0; c < CH; ++c) x[c] = 1.0 + 1e-3 * c;
+    t = cpu();
+    for (i = 0; i < steps; ++i)
+        for (c = 0; c < CH; ++c) x[c] = x[c] * 0.9999999 + 1e-7;
+    *secs = cpu() - t;
+    for (c = 0; c < CH; ++c) s += x[c];
+    return s;
+}
+#define VPROBE(NAME, W, TGT, CONTRACT) \
+typedef double NAME##_v __attribute__((vector_size(8 * W))); \
+__attribute__((noinline, target(TGT), optimize(CONTRACT))) double NAME(long steps, double *secs) \
+{ \
+    NAME##_v x[CH], m, a; double s = 0.0, t; int c, l; long i; \
+    for (l = 0; l < W; ++l) { m[l] = 0.9999999; a[l] = 1e-7; } \
+    for (c = 0; c < CH; ++c) for (l = 0; l < W; ++l) x[c][l] = 1.0 + 1e-3 * c + 1e-4 * l; \
+    t = cpu(); \
+    for (i = 0; i < steps; ++i) \
+        for (c = 0; c < CH; ++c) x[c] = x[c] * m + a; \
+    *secs = cpu() - t; \
+    for (c = 0; c < CH; ++c) for (l = 0; l < W; ++l) s += x[c][l]; \
+    return s; \
+}
+#if defined(__x86_64__)
+VPROBE(probe_sse2, 2, "sse2", "fp-contract=off")
+VPROBE(probe_avx2, 4, "avx2", "fp-contract=off")
+VPROBE(probe_avx2_fma, 4, "avx2,fma", "fp-contract=fast")
+VPROBE(probe_avx512, 8, "avx512f", "fp-contract=off")
+VPROBE(probe_avx512_fma, 8, "avx512f", "fp-contract=fast")
+#endif
+"""
+
+_PEER_LOOP_C = r"""
+#include <stdlib.h>
+#define LOOP(F, NA, NO) \
+int F##_loop(long n, const double *a0, const double *a1, const double *a2, double *out) \
+{ \
+    casadi_int sz_arg, sz_res, sz_iw, sz_w; const casadi_real *arg[16]; casadi_real *res[16]; \
+    casadi_int *iw; casadi_real *w; long i; int bad = 0; \
+    F##_work(&sz_arg, &sz_res, &sz_iw, &sz_w); \
+    iw = malloc(sizeof(casadi_int) * (sz_iw + 1)); w = malloc(sizeof(casadi_real) * (sz_w + 1)); \
+    for (i = 0; i < n; ++i) { \
+        arg[0] = a0 + 3 * i; arg[1] = NA > 1 ? a1 + 3 * i : 0; arg[2] = NA > 2 ? a2 + 3 * i : 0; \
+        res[0] = out + NO * i; \
+        bad |= F(arg, res, iw, w, 0); \
+    } \
+    free(iw); free(w); return bad; \
+}
+LOOP(peer_rnea, 3, 3)
+LOOP(peer_rnea_shared_trig, 3, 3)
+LOOP(peer_mass_matrix, 1, 9)
+LOOP(peer_mass_matrix_shared_trig, 1, 9)
+"""
+
+
+def _compiler() -> str | None:
+    import shutil
+
+    for cc in (os.environ.get("CC", ""), "cc", "gcc", "clang"):
+        if cc and shutil.which(cc):
+            return cc
+    return None
+
+
+def _compile(cc: str, sources: list[Path], lib: Path) -> None:
+    proc = subprocess.run([cc, *CFLAGS, "-fPIC", "-shared", *map(str, sources), "-o", str(lib), "-lm"],
+                          capture_output=True, text=True, timeout=600, check=False)
+    if proc.returncode:
+        raise RuntimeError(f"{cc} failed: {(proc.stderr.strip().splitlines() or ['?'])[-1]}")
+
+
+def peak_probe(workdir: Path, *, steps: int = 20_000_000) -> dict[str, Any]:
+    """The machine's measured double-precision rate of one core (GFLOP/s, CPU time), for independent
+    multiply-add chains: scalar code, and vector code of each width the CPU runs (without FMA, as the
+    package's kernels are compiled; and with FMA, the hardware's peak)."""
+    import ctypes
+
+    cc = _compiler()
+    if cc is None:
+        return {"note": "no C compiler: the peak was not measured"}
+    src, lib = workdir / "probe.c", workdir / "probe.so"
+    src.write_text(_PROBE_C, encoding="utf-8")
+    _compile(cc, [src], lib)
+    dll = ctypes.CDLL(str(lib))
+    flags = set()
+    try:
+        text = Path("/proc/cpuinfo").read_text(encoding="utf-8")
+        m = re.search(r"^flags\s*:\s*(.*)$", text, re.MULTILINE)
+        flags = set(m.group(1).split()) if m else set()
+    except OSError:
+        pass
+    probes = [("scalar", "probe_scalar", 1, True)]
+    if platform.machine() in ("x86_64", "AMD64"):
+        probes += [("sse2 (2 lanes)", "probe_sse2", 2, True), ("avx2 (4 lanes)", "probe_avx2", 4, "avx2" in flags),
+                   ("avx2 + fma", "probe_avx2_fma", 4, {"avx2", "fma"} <= flags),
+                   ("avx512 (8 lanes)", "probe_avx512", 8, "avx512f" in flags),
+                   ("avx512 + fma", "probe_avx512_fma", 8, "avx512f" in flags)]
+    out: dict[str, Any] = {"compiler": cc, "flags": " ".join(CFLAGS), "gflops": {}}
+    for name, fn, width, ok in probes:
+        if not ok:
+            continue
+        f = getattr(dll, fn)
+        f.restype, f.argtypes = ctypes.c_double, [ctypes.c_long, ctypes.POINTER(ctypes.c_double)]
+        secs = ctypes.c_double()
+        k = max(1, steps // width)
+        rates = []
+        for _ in range(5):
+            f(k, ctypes.byref(secs))
+            rates.append(2 * 12 * width * k / max(secs.value, 1e-9) / 1e9)
+        out["gflops"][name] = float(np.median(rates))
+    g = out["gflops"]
+    out["scalar"] = g["scalar"]
+    out["vector"] = max(v for k, v in g.items() if "fma" not in k)
+    out["vector_fma"] = max(g.values())
+    return out
+
+
+def _cross(ca: Any, a: Any, b: Any) -> Any:
+    return ca.vertcat(a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _angle_trig(ca: Any, coeffs: np.ndarray, const: float, cs: list[Any]) -> tuple[Any, Any]:
+    """cos and sin of ``const + Σ coeffs_j q̄_j`` from the shared ``cs[j] = (cos q̄_j, sin q̄_j)`` (integer coeffs)."""
+    c, s = math.cos(const), math.sin(const)
+    for j, k in enumerate(coeffs):
+        k = int(round(k))
+        for _ in range(abs(k)):
+            cj, sj = cs[j][0], (cs[j][1] if k > 0 else -cs[j][1])
+            c, s = c * cj - s * sj, s * cj + c * sj
+    return c, s
+
+
+def casadi_rnea(ca: Any, arm: Any, qb: Any, qbd: Any, qbdd: Any, g0: np.ndarray, shared_trig: bool) -> Any:
+    """A textbook recursive Newton–Euler of the arm's tree (standard DH, body frames, parents first),
+    written in CasADi SX from the arm's definition: ``arm.bodies`` (DH rows, joints, parents), the
+    map ``q = A q̄ + c`` and the bodies' 10 standard parameters; returns τ̄ = Aᵀ τ (rigid body).
+    ``shared_trig``: the cos/sin of the joint angles from cos/sin of q̄ (the addition formulas)."""
+    A, c = np.asarray(arm.A, dtype=float), np.asarray(arm.c, dtype=float)
+    pi = np.asarray(arm.full.parameters, dtype=float)
+    cs = [(ca.cos(qb[j]), ca.sin(qb[j])) for j in range(3)] if shared_trig else None
+    z0 = ca.DM([0, 0, 1])
+    W, WD, PDD, R_, T_, F, N = [], [], [], [], [], [], []
+    tau = []
+    for k, b in enumerate(arm.bodies):
+        qk = sum(float(A[k, j]) * qb[j] for j in range(3) if A[k, j]) + float(c[k])
+        qdk = sum(float(A[k, j]) * qbd[j] for j in range(3) if A[k, j])
+        qddk = sum(float(A[k, j]) * qbdd[j] for j in range(3) if A[k, j])
+        d, th, a, al = float(b.d), float(b.theta), float(b.a), float(b.alpha)
+        if b.joint == "R":
+            if shared_trig:
+                ct, st = _angle_trig(ca, A[k], th + float(c[k]), cs)
+            else:
+                ct, st = ca.cos(th + qk), ca.sin(th + qk)
+        else:
+            ct, st = math.cos(th), math.sin(th)
+            d = d + qk
+        ca_, sa = math.cos(al), math.sin(al)
+        R = ca.vertcat(ca.horzcat(ct, -st * ca_, st * sa), ca.horzcat(st, ct * ca_, -ct * sa), ca.horzcat(0, sa, ca_))
+        t = ca.vertcat(a * ct, a * st, d)
+        Rt = R.T
+        r = ca.mtimes(Rt, t)
+        if b.parent < 0:
+            w, wd, pdd = ca.DM.zeros(3), ca.DM.zeros(3), ca.DM(-g0)
+        else:
+            w, wd, pdd = W[b.parent], WD[b.parent], PDD[b.parent]
+        if b.joint == "R":
+            wd = ca.mtimes(Rt, wd + qddk * z0 + qdk * _cross(ca, w, z0))
+            w = ca.mtimes(Rt, w + qdk * z0)
+            pdd = ca.mtimes(Rt, pdd) + _cross(ca, wd, r) + _cross(ca, w, _cross(ca, w, r))
+        else:
+            w, wd = ca.mtimes(Rt, w), ca.mtimes(Rt, wd)
+            pdd = (ca.mtimes(Rt, pdd + qddk * z0) + 2 * qdk * _cross(ca, w, Rt[:, 2])
+                   + _cross(ca, wd, r) + _cross(ca, w, _cross(ca, w, r)))
+        W.append(w), WD.append(wd), PDD.append(pdd), R_.append(R), T_.append(t)
+        m, h = pi[k, 0], ca.DM(pi[k, 1:4])
+        Ixx, Ixy, Ixz, Iyy, Iyz, Izz = pi[k, 4:10]
+        I = ca.DM([[Ixx, Ixy, Ixz], [Ixy, Iyy, Iyz], [Ixz, Iyz, Izz]])
+        F.append(m * pdd + _cross(ca, wd, h) + _cross(ca, w, _cross(ca, w, h)))
+        N.append(ca.mtimes(I, wd) + _cross(ca, w, ca.mtimes(I, w)) + _cross(ca, h, pdd))
+    n = len(arm.bodies)
+    tau = [None] * n
+    for k in reversed(range(n)):
+        R, t = R_[k], T_[k]
+        axis = R.T[:, 2]
+        if arm.bodies[k].joint == "P":
+            tau[k] = ca.dot(F[k], axis)
+        else:
+            tau[k] = ca.dot(N[k] + _cross(ca, ca.mtimes(R.T, t), F[k]), axis)
+        p = arm.bodies[k].parent
+        if p >= 0:
+            RF = ca.mtimes(R, F[k])
+            F[p] = F[p] + RF
+            N[p] = N[p] + ca.mtimes(R, N[k]) + _cross(ca, t, RF)
+    return ca.vertcat(*[sum(float(A[k, j]) * tau[k] for k in range(n) if A[k, j]) for j in range(3)])
+
+
+def _casadi_ops(ca: Any, f: Any) -> dict[str, int]:
+    """Operations of an SX function's algorithm (after cse): flops (add, sub, mul incl. squares and
+    doubling, div), negations (no flop) and cos/sin."""
+    names = {"add": ("OP_ADD", "OP_SUB"), "mul": ("OP_MUL", "OP_SQ", "OP_TWICE"), "div": ("OP_DIV",),
+             "neg": ("OP_NEG",), "trig": ("OP_SIN", "OP_COS")}
+    codes = {getattr(ca, op): k for k, ops in names.items() for op in ops if hasattr(ca, op)}
+    out = {k: 0 for k in names}
+    for i in range(f.n_instructions()):
+        k = codes.get(f.instruction_id(i))
+        if k:
+            out[k] += 1
+    out["flops"] = out["add"] + out["mul"] + out["div"]
+    return out
+
+
+def build_casadi_peer(arm: Any, workdir: Path) -> tuple[Any, dict[str, Any]]:
+    """The CasADi peer, compiled: ``(ctypes library with peer_*_loop(n, q, qd, qdd, out), info)``."""
+    import ctypes
+
+    import casadi as ca
+
+    cc = _compiler()
+    if cc is None:
+        raise RuntimeError("no C compiler")
+    qb, qbd, qbdd = ca.SX.sym("q", 3), ca.SX.sym("qd", 3), ca.SX.sym("qdd", 3)
+    g0 = np.asarray(arm.g0, dtype=float)
+    fns, info = [], {"casadi": ca.__version__, "ops": {}}
+    for shared in (False, True):
+        sfx = "_shared_trig" if shared else ""
+        tau = casadi_rnea(ca, arm, qb, qbd, qbdd, g0, shared)
+        f = ca.Function(f"peer_rnea{sfx}", [qb, qbd, qbdd], [tau], {"cse": True})
+        # B(q̄) = ∂τ̄/∂q̄̈ of the textbook RNEA without velocity and gravity (CasADi's derivative, cse)
+        tau0 = casadi_rnea(ca, arm, qb, ca.SX.zeros(3), qbdd, np.zeros(3), shared)
+        B = ca.jacobian(tau0, qbdd)
+        fm = ca.Function(f"peer_mass_matrix{sfx}", [qb], [ca.reshape(B.T, 9, 1)], {"cse": True})
+        fns += [f, fm]
+        info["ops"][f.name()], info["ops"][fm.name()] = _casadi_ops(ca, f), _casadi_ops(ca, fm)
+    cg = ca.CodeGenerator("peer.c", {"with_header": False})
+    for f in fns:
+        cg.add(f)
+    cg.generate(str(workdir) + os.sep)
+    (workdir / "peer_loop.c").write_text('#include "peer.c"\n' + _PEER_LOOP_C, encoding="utf-8")
+    lib = workdir / "peer.so"
+    _compile(cc, [workdir / "peer_loop.c"], lib)
+    dll = ctypes.CDLL(str(lib))
+    dbl = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
+    for f in fns:
+        fn = getattr(dll, f.name() + "_loop")
+        fn.restype = ctypes.c_int
+        fn.argtypes = [ctypes.c_long, dbl, ctypes.c_void_p, ctypes.c_void_p, dbl]
+    info["compiler"], info["flags"] = cc, " ".join(CFLAGS)
+    return dll, info
+
+
+def _peer_call(dll: Any, name: str, nout: int, *states: np.ndarray) -> Callable[[], np.ndarray]:
+    n = states[0].shape[0]
+    out = np.empty((n, nout))
+    fn = getattr(dll, name + "_loop")
+    ptrs = [s.ctypes.data for s in states[1:]] + [None] * (3 - len(states))
+
+    def call() -> np.ndarray:
+        if fn(n, states[0], *ptrs, out):
+            raise RuntimeError(f"{name} failed")
+        return out
+    return call
+
+
+def head_to_head(arm: Any, *, n: int = PEER_N, rounds: int = PEER_ROUNDS, seed: int = 0,
+                 pin_r: Any = None, quiet: bool = True) -> dict[str, Any]:
+    """Medians of interleaved rounds (CPU time, one thread) of the package's batched kernels on every
+    vector path against the CasADi peer, ``pin.rneaInParallel`` (1 thread) and ``pin.rnea``."""
+    import tempfile
+
+    from dvrk_model.codegen import compiled_status
+    from dvrk_model.generated import psm_dynamics
+
+    ext, why = compiled_status()
+    out: dict[str, Any] = {"n": n, "rounds": rounds, "notes": [], "rows": {}}
+    if ext is None or not hasattr(ext, "simd_paths"):
+        out["notes"].append(f"the compiled extension is not available ({why}): no head-to-head")
+        return out
+    q, v, a = random_states(arm, n, seed)
+    old_threads, old_simd = ext.get_num_threads(), ext.get_simd()
+    ext.set_num_threads(1)
+    calls: dict[str, tuple[str, Callable[[], Any]]] = {}     # row name -> (function, call)
+    paths = ext.simd_paths()
+    out["paths"] = list(paths)
+    for path in paths:
+        for fname, args in (("rnea", (q, v, a)), ("mass_matrix", (q,)), ("regressor", (q, v, a))):
+            fn = getattr(arm, fname)
+
+            def call(fn=fn, args=args, path=path) -> Any:
+                ext.set_simd(path)
+                return fn(*args)
+            calls[f"PSM().{fname} [{path}]"] = (fname, call)
+    tmp = tempfile.TemporaryDirectory(prefix="dvrk_bench_")
+    work = Path(tmp.name)
+    try:
+        dll, info = build_casadi_peer(arm, work)
+        out["casadi"] = info
+        for name, nout, states in (("peer_rnea", 3, (q, v, a)), ("peer_rnea_shared_trig", 3, (q, v, a)),
+                                   ("peer_mass_matrix", 9, (q,)), ("peer_mass_matrix_shared_trig", 9, (q,))):
+            fname = "mass_matrix" if "mass" in name else "rnea"
+            calls[f"CasADi {name.replace('peer_', '')} (C loop)"] = (fname, _peer_call(dll, name, nout, *states))
+    except ImportError:
+        out["notes"].append("CasADi is not installed (pip install 'dvrk-model[bench]'): no CasADi peer")
+    except (RuntimeError, OSError) as exc:
+        out["notes"].append(f"the CasADi peer could not be built: {exc}")
+    if pin_r is not None:
+        import pinocchio as pin
+
+        PQ = np.array([pin_r.mimic_q(x) for x in q])
+        PV, PA = (np.array([pin_r.mimic_v(x) for x in X]) for X in (v, a))
+        pool = pin.ModelPool(pin_r.mimic, 1)
+        qT, vT, aT = (np.asfortranarray(x.T) for x in (PQ, PV, PA))
+        calls["pin.rneaInParallel (1 thread)"] = ("rnea", lambda: pin.rneaInParallel(1, pool, qT, vT, aT))
+        k = min(n, 1000)
+        model, data = pin_r.mimic, pin_r.mimic_data
+        loop_args = [(model, data, PQ[i], PV[i], PA[i]) for i in range(k)]
+
+        def pin_loop() -> None:
+            for x in loop_args:
+                pin.rnea(*x)
+        calls[f"pin.rnea, Python loop ({k} states)"] = ("rnea", pin_loop)
+        out["pin_loop_states"] = k
+    # agreement of every contender with PSM(): the peer is an independent RNEA of the same definition
+    ref = {"rnea": arm.rnea(q, v, a), "mass_matrix": arm.mass_matrix(q)}
+    agree = {}
+    for name, (fname, call) in calls.items():
+        if name.startswith("CasADi"):
+            r = np.asarray(call()).reshape(ref[fname].shape)
+            agree[name] = float(np.abs(r - ref[fname]).max() / np.abs(ref[fname]).max())
+    out["agreement_relative"] = agree
+    times: dict[str, list[float]] = {name: [] for name in calls}
+    try:
+        from tqdm import tqdm
+    except ImportError:
+        tqdm = None
+    it = range(rounds)
+    if tqdm is not None:
+        it = tqdm(it, desc="head-to-head", file=sys.stderr, disable=quiet or not sys.stderr.isatty())
+    try:
+        for name, (_, call) in calls.items():                       # warm-up
+            call()
+        for _ in it:
+            for name, (_, call) in calls.items():
+                t0 = time.process_time()
+                call()
+                times[name].append(time.process_time() - t0)
+    finally:
+        ext.set_num_threads(old_threads)
+        ext.set_simd(old_simd)
+        tmp.cleanup()
+    for name, ts in times.items():
+        states = out.get("pin_loop_states", n) if name.startswith("pin.rnea, Python loop") else n
+        us = np.array(ts) / states * 1e6
+        out["rows"][name] = {"function": calls[name][0], "median_us": float(np.median(us)),
+                             "min_us": float(us.min()), "max_us": float(us.max())}
+    out["ops"] = {f: psm_dynamics.OPS[f]["flops_per_state"] for f in ("rnea", "mass_matrix", "regressor")}
+    return out
+
+
+def peer_targets(h2h: dict[str, Any], peak: dict[str, Any]) -> list[dict[str, Any]]:
+    """Issue 22's targets judged on one run's medians."""
+    rows, out = h2h.get("rows", {}), []
+    best = h2h.get("paths", ["scalar"])[-1]
+    for fname in ("rnea", "mass_matrix"):
+        mine = rows.get(f"PSM().{fname} [{best}]")
+        peer = rows.get(f"CasADi {fname}_shared_trig (C loop)")
+        if mine and peer:
+            ratio = peer["median_us"] / mine["median_us"]
+            out.append({"target": f"batched {fname}, 1 thread, >= 5x faster per state than the CasADi peer (shared cos/sin)",
+                        "ratio": ratio, "met": ratio >= 5})
+        if mine and peak.get("vector"):
+            frac = h2h["ops"][fname] / (mine["median_us"] * 1e3) / peak["vector"]
+            out.append({"target": f"batched {fname}, 1 thread, >= 30% of the measured vector peak (mul+add, no FMA)",
+                        "ratio": frac, "met": frac >= 0.3})
+    mine, today = rows.get(f"PSM().regressor [{best}]"), rows.get("PSM().regressor [scalar]")
+    if mine and today:
+        ratio = today["median_us"] / mine["median_us"]
+        out.append({"target": "batched regressor >= 5x faster than today's (the scalar C loop, 1 thread)",
+                    "ratio": ratio, "met": ratio >= 5})
+    return out
+
+
+def format_head_to_head(h2h: dict[str, Any], peak: dict[str, Any]) -> list[str]:
+    lines = ["", f"Head-to-head, batched N = {h2h['n']:,}, one thread, CPU time: median of {h2h['rounds']} interleaved "
+             "rounds (min–max), µs per state"]
+    ops = h2h.get("ops", {})
+    cas = h2h.get("casadi", {}).get("ops", {})
+    for name, r in h2h.get("rows", {}).items():
+        f = r["function"]
+        flops = None
+        if name.startswith("PSM()"):
+            flops = ops.get(f)
+        elif name.startswith("CasADi"):
+            key = "peer_" + name.split(" ")[1]
+            flops = cas.get(key, {}).get("flops")
+        rate = ""
+        if flops and peak.get("vector"):
+            gf = flops / (r["median_us"] * 1e3)
+            rate = f"  {flops} flops: {gf:.2f} GFLOP/s = {100 * gf / peak['vector']:.0f}% of vector peak"
+        lines.append(f"  {name:<48} {r['median_us']:8.4f}  ({r['min_us']:.4f}–{r['max_us']:.4f}){rate}")
+    if cas:
+        lines.append("  CasADi operations (after cse): " + "; ".join(
+            f"{k}: {v['flops']} flops ({v['add']} add, {v['mul']} mul, {v['div']} div), {v['neg']} neg, {v['trig']} cos/sin"
+            for k, v in cas.items()))
+    for k, v in h2h.get("agreement_relative", {}).items():
+        lines.append(f"  agreement with PSM(): {k}: {v:.1e} (relative to the largest entry)")
+    if peak.get("gflops"):
+        lines.append("  measured peak of one core (GFLOP/s, independent mul+add chains): "
+                     + ", ".join(f"{k} {v:.1f}" for k, v in peak["gflops"].items()))
+    for t in peer_targets(h2h, peak):
+        lines.append(f"  [{'met' if t['met'] else 'NOT met'}] {t['target']}: {t['ratio']:.3g}")
+    lines += [f"  note: {s}" for s in h2h.get("notes", [])]
+    return lines
+
+
 # ---- output ---------------------------------------------------------------------------------------
 def format_report(report: Report) -> str:
     sizes = sorted({r.n for r in report.rows})
@@ -510,7 +941,8 @@ def format_report(report: Report) -> str:
         lines.append(f"  {r.name}: {r.note}")
     lines += ["", "Agreement of the timed functions (max abs difference):"]
     lines += [f"  {k}: {v:.2e}" for k, v in report.agreement.items()]
-    lines += ["", "Targets (issue 15):"]
+    lines += format_head_to_head(report.head_to_head, report.peak) if report.head_to_head else []
+    lines += ["", "Targets of issue 15 (against Pinocchio):"]
     lines += [f"  [{'met' if t['met'] else 'NOT met'}] {t['target']}: {t['row']}: ratio {t['ratio']:.3g}"
               for t in report.targets] or [f"  (not evaluated: Pinocchio rows or N ≥ {TARGET_N:,} missing; run without --quick)"]
     lines += ["", "Arithmetic per state (operations counted in the generated code) and the rate achieved:"]
@@ -573,6 +1005,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--loop-cap", type=int, default=2000, help="states timed in Pinocchio / fast Python loops")
     parser.add_argument("--no-check", action="store_true", help="do not time python -m dvrk_model.check")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--no-peer", action="store_true",
+                        help="skip the head-to-head (CasADi peer, every vector path, the measured peak; default: run "
+                             "it unless --quick)")
+    parser.add_argument("--peer-only", action="store_true",
+                        help="only the head-to-head and the peak probe (no size table, no subprocess timings)")
     args = parser.parse_args(argv)
     try:
         sizes = tuple(int(s) for s in args.sizes.split(",")) if args.sizes else (QUICK_SIZES if args.quick else FULL_SIZES)
@@ -591,12 +1028,26 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"--json {args.json!r}: folder {str(folder)!r} does not exist")
     min_time, repeat = (0.02, 2) if args.quick else (0.1, 3)
     try:
-        report = run(sizes, seed=args.seed, urdf=urdf, loop_cap=args.loop_cap, ne_loop_cap=max(1, args.loop_cap // 20),
-                     min_time=min_time, repeat=repeat, quiet=args.quiet)
+        if args.peer_only:
+            report = Report(machine=machine_info())
+        else:
+            report = run(sizes, seed=args.seed, urdf=urdf, loop_cap=args.loop_cap,
+                         ne_loop_cap=max(1, args.loop_cap // 20), min_time=min_time, repeat=repeat, quiet=args.quiet)
+        if args.peer_only or not (args.quick or args.no_peer):
+            import tempfile
+
+            from dvrk_model import PSM
+
+            arm = PSM()
+            with tempfile.TemporaryDirectory(prefix="dvrk_probe_") as tmp:
+                report.peak = peak_probe(Path(tmp))
+            report.head_to_head = head_to_head(arm, seed=args.seed, quiet=args.quiet,
+                                               pin_r=pinocchio_readings(urdf, arm, report.notes))
     except (ValueError, OSError) as exc:     # e.g. a URDF Pinocchio cannot read: one line, exit 2
         print(f"{parser.prog}: error: {exc}", file=sys.stderr)
         return 2
-    report.subprocess = subprocess_times(1 if args.quick else 3, not args.no_check)
+    if not args.peer_only:
+        report.subprocess = subprocess_times(1 if args.quick else 3, not args.no_check)
     print(format_report(report))
     if args.json:
         from dvrk_model._io import atomic_write_text

@@ -227,3 +227,29 @@ def test_environment_refuses_unknown_or_unavailable_paths():
         assert "cannot run" in proc.stderr or "no vector path" in proc.stderr
     with pytest.raises(ValueError, match="no vector path"):
         EXT.set_simd("sse9")
+
+
+def test_casadi_peer_is_the_same_function():
+    """The benchmark's peer (scripts/bench_dynamics.py): a textbook RNEA of the arm's tree written in
+    CasADi SX from the one definition, compiled from CasADi's C — an independent computation of
+    PSM's rigid-body rnea and mass matrix (and of the shared-cos/sin variant)."""
+    pytest.importorskip("casadi")
+    import runpy
+    import tempfile
+
+    bench = runpy.run_path(str(ROOT / "scripts" / "bench_dynamics.py"), run_name="bench")
+    if bench["_compiler"]() is None:
+        pytest.skip("no C compiler")
+    arm = PSM()
+    rng = np.random.default_rng(SEED + 5)
+    st = _states(rng, 41)
+    q, qd, qdd = (np.ascontiguousarray(st[k]) for k in ("q", "qd", "qdd"))
+    with tempfile.TemporaryDirectory() as tmp:
+        dll, info = bench["build_casadi_peer"](arm, Path(tmp))
+        for name, nout, states, ref in (("peer_rnea", 3, (q, qd, qdd), arm.rnea(q, qd, qdd)),
+                                        ("peer_rnea_shared_trig", 3, (q, qd, qdd), arm.rnea(q, qd, qdd)),
+                                        ("peer_mass_matrix", 9, (q,), arm.mass_matrix(q)),
+                                        ("peer_mass_matrix_shared_trig", 9, (q,), arm.mass_matrix(q))):
+            got = bench["_peer_call"](dll, name, nout, *states)().reshape(ref.shape)
+            assert np.abs(got - ref).max() <= 1e-12 * max(1.0, np.abs(ref).max()), name
+    assert info["ops"]["peer_rnea_shared_trig"]["trig"] < info["ops"]["peer_rnea"]["trig"]
