@@ -105,10 +105,12 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ._cli import OneLineParser
+from ._cli import OneLineParser, add_arm_arguments, arm_from_args, checked_output
 from ._io import atomic_write_text
 from .dh import dh_transforms
-from .model import ACTUATED, BODY_SETS, N_ACTUATED, STAGE_RANGE, TOOL_BODY
+from .model import BODY_SETS
+from . import dvrk
+from .arm import Geometry
 from .psm import PSM
 from .se3 import rot, trans
 
@@ -315,11 +317,10 @@ def joint_layout(arm: PSM, names: str = "dvrk", tool: str | None = None) -> Join
     Pinocchio would visit a mimic joint before the joint it mimics (sibling joints are visited in
     name order).
     """
-    from . import dvrk  # lazy: dvrk imports psm
-
     if names not in NAME_SETS:
         raise ValueError(f"names must be one of {', '.join(map(repr, NAME_SETS))}; got {names!r}")
-    S, s = dvrk.affine_map(dvrk.DEFAULT_TOOL if tool is None else tool)
+    ACTUATED, N_ACTUATED = arm.joint_names, len(arm.joint_names)
+    S, s = dvrk.affine_map(tool, arm=arm)
     S = np.diag(S).astype(float)
     bodies = arm.bodies
     coupled = [_single_coupling(b) for b in bodies]
@@ -385,7 +386,7 @@ def _check_visit_order(layout: JointLayout) -> None:
 
 def link_offsets(arm: PSM) -> np.ndarray:
     """``N_k = Trans_x(a_k) Rot_x(α_k)`` (n, 4, 4): body k's DH frame in its URDF link frame ``L_k``."""
-    rows = arm.full.chain.rows
+    rows = arm.tree_model.tree.rows
     n = len(rows)
     return dh_transforms(np.column_stack([np.zeros(n), np.zeros(n), [r.a for r in rows], [r.alpha for r in rows]]))
 
@@ -393,7 +394,7 @@ def link_offsets(arm: PSM) -> np.ndarray:
 def _joint_origins(arm: PSM, layout: JointLayout) -> tuple[np.ndarray, np.ndarray]:
     """Body k's joint origin (n, 4, 4), from its parent link's frame to ``L_k`` at URDF zero, and the d (n,) in it."""
     N = link_offsets(arm)
-    rows = arm.full.chain.rows
+    rows = arm.tree_model.tree.rows
     out, ds = [], []
     for k, (b, j) in enumerate(zip(arm.bodies, layout.joints)):
         r = rows[k]
@@ -406,7 +407,7 @@ def _joint_origins(arm: PSM, layout: JointLayout) -> tuple[np.ndarray, np.ndarra
 def link_parameters(arm: PSM) -> np.ndarray:
     """Each body's standard parameters (n, 10) in its URDF link frame ``L_k`` (SPEC §13 order, about L_k's origin)."""
     N = link_offsets(arm)
-    return np.array([parameters_in_frame(pi, Nk) for pi, Nk in zip(arm.full.parameters, N)])
+    return np.array([parameters_in_frame(pi, Nk) for pi, Nk in zip(arm.tree_model.parameters, N)])
 
 
 # ---- writing --------------------------------------------------------------------------------
@@ -422,16 +423,18 @@ def urdf_string(arm: PSM | None = None, *, names: str = "dvrk", velocity: Sequen
     actuated joints (rad/s, rad/s, m/s); ``tool``: the dVRK tool (insertion shift, drawn shaft).
     Deterministic: the same model gives the same text.
     """
-    from . import dvrk  # lazy: dvrk imports psm
-
     arm = PSM(backend="newton-euler") if arm is None else arm    # the URDF does not depend on the backend
     if not isinstance(arm, PSM):
         raise ValueError(f"arm must be a dvrk_model.PSM; got {type(arm).__name__}")
+    N_ACTUATED = len(arm.joint_names)
+    if velocity is DEFAULT_VELOCITY:
+        velocity = default_velocity(arm)
     vel = np.asarray(velocity, dtype=float)
     if vel.shape != (N_ACTUATED,) or not np.all(np.isfinite(vel)) or np.any(vel <= 0):
         raise ValueError(f"velocity must be {N_ACTUATED} positive finite limits (rad/s, rad/s, m/s); got {velocity!r}")
     layout = joint_layout(arm, names, tool)
-    tool_length = dvrk.tool_length_of(dvrk.DEFAULT_TOOL if tool is None else tool)
+    has_tool = arm.arm.default_instrument is not None or tool is not None or arm.tool_length is not None
+    tool_length = dvrk.tool_length_of(tool, arm=arm) if has_tool else arm.arm.stage_range
     g = arm.geometry
     N = link_offsets(arm)
     origins, d_zero = _joint_origins(arm, layout)
@@ -439,15 +442,27 @@ def urdf_string(arm: PSM | None = None, *, names: str = "dvrk", velocity: Sequen
     lo_u, hi_u = np.sort(np.stack([layout.to_urdf(lim.lower), layout.to_urdf(lim.upper)]), axis=0)
     act = arm.actuation
     X4 = np.eye(4)
-    X4[:3, :3] = np.asarray(dvrk.X, dtype=float)
+    X4[:3, :3] = np.asarray(arm.arm.controller.base_rotation, dtype=float)
+    if isinstance(g, Geometry):
+        geometry = (f"b={_fmt(g.b)} m, e={_fmt(g.e)} m, sigma={_fmt(g.sigma)} rad, gamma={_fmt(g.gamma)} rad")
+    else:
+        geometry = ", ".join(f"{k}={_fmt(v)}" for k, v in g.values().items())
+    units = dict(zip(arm.joint_names, arm.arm.units))
+    joint_map = ", ".join(
+        f"{name} = {'-' if S < 0 else ''}qbar{j + 1}"
+        + (f" {'+' if -S * sh >= 0 else '-'} {_fmt(abs(S * sh))} {units[arm.joint_names[j]]}" if sh else "")
+        for j, (name, S, sh) in enumerate(zip(arm.arm.controller.joint_names, layout.signs, layout.shift)))
+    dvrk_arm = arm.arm.generation is not None
+    base = "the dVRK PSM base frame" if dvrk_arm else "the controller's base frame"
+    if arm.rcm_index is not None:
+        base += " (origin at the RCM)"
+    values = "the dVRK's measured joint values" if dvrk_arm else "the controller's joint values"
 
     robot = ET.Element("robot", name=robot_name)
     robot.append(ET.Comment(
         " Generated by `python -m dvrk_model.urdf` from dvrk_model.PSM; do not edit. "
-        f"Bodies: {arm.body_set} ({arm.n}). Geometry b={_fmt(g.b)} m, e={_fmt(g.e)} m, sigma={_fmt(g.sigma)} rad, "
-        f"gamma={_fmt(g.gamma)} rad. {BASE_LINK} = the dVRK PSM base frame (origin at the RCM); {FRAME0_LINK} = "
-        f"DH frame 0. Joint values = the dVRK's measured joint values (yaw = -qbar1, pitch = -qbar2, insertion = "
-        f"qbar3 + {_fmt(-layout.shift[2])} m). Gravity is not part of URDF: the model uses g0 = ({_vec(arm.g0)}) "
+        f"Bodies: {arm.body_set} ({arm.n}). Geometry {geometry}. {BASE_LINK} = {base}; {FRAME0_LINK} = "
+        f"DH frame 0. Joint values = {values} ({joint_map}). Gravity is not part of URDF: the model uses g0 = ({_vec(arm.g0)}) "
         f"m/s^2 in {FRAME0_LINK}, ({_vec(X4[:3, :3] @ arm.g0)}) in {BASE_LINK}. Friction offset and armature "
         f"are not in URDF: offset ({_vec(act.offset)}), armature ({_vec(act.armature)}). "))
     material = ET.SubElement(robot, "material", name="psm_grey")
@@ -479,11 +494,13 @@ def urdf_string(arm: PSM | None = None, *, names: str = "dvrk", velocity: Sequen
                           effort=_fmt(abs(j.multiplier) * lim.effort[i]), velocity=_fmt(abs(j.multiplier) * vel[i]))
             ET.SubElement(joint, "mimic", joint=j.mimic, multiplier=_fmt(j.multiplier), offset="0.0")
 
+    TOOL_BODY = arm.tool_index
     tool_body = arm.bodies[TOOL_BODY]
     _fixed(robot, f"{TOOL_TIP}_joint", tool_body.name, TOOL_TIP, N[TOOL_BODY], frame=True)
-    holder = arm.bodies[tool_body.parent].name
-    _fixed(robot, f"{RCM_FRAME}_joint", holder, RCM_FRAME, N[tool_body.parent] @ trans(z=g.b * math.cos(g.gamma)),
-           frame=True)
+    if arm.rcm_index is not None:
+        k = arm.rcm_index
+        _fixed(robot, f"{RCM_FRAME}_joint", arm.bodies[k].name, RCM_FRAME,
+               N[k] @ trans(z=arm.arm.rcm_distance(arm.geometry)), frame=True)
 
     ET.indent(robot, space="  ")
     return '<?xml version="1.0" encoding="utf-8"?>\n' + ET.tostring(robot, encoding="unicode") + "\n"
@@ -503,7 +520,7 @@ def _link(robot: ET.Element, arm: PSM, k: int, Nk: np.ndarray, d_zero: float, to
     ET.SubElement(inertial, "inertia", ixx=_fmt(I[0, 0]), ixy=_fmt(I[0, 1]), ixz=_fmt(I[0, 2]),
                   iyy=_fmt(I[1, 1]), iyz=_fmt(I[1, 2]), izz=_fmt(I[2, 2]))
     if body.joint == "P":
-        length = tool_length if k == TOOL_BODY else STAGE_RANGE
+        length = tool_length if k == arm.tool_index else arm.arm.stage_range
         start, end = t - length * Nk[:3, 2], t
     else:
         start, end = np.array([0.0, 0.0, -d_zero]), t      # the parent's origin O_p, in L_k, to O_k
@@ -536,6 +553,15 @@ def _fixed(robot: ET.Element, name: str, parent: str, child: str, T: np.ndarray,
     ET.SubElement(joint, "child", link=child)
 
 
+def default_velocity(arm: PSM) -> tuple[float, ...]:
+    """The velocity limits :func:`urdf_string` writes by default: :data:`DEFAULT_VELOCITY` for a three-joint
+    arm, else its revolute (rad/s) or prismatic (m/s) entry per joint."""
+    units = arm.arm.units
+    if len(units) == len(DEFAULT_VELOCITY):
+        return tuple(DEFAULT_VELOCITY)
+    return tuple(DEFAULT_VELOCITY[2] if u == "m" else DEFAULT_VELOCITY[0] for u in units)
+
+
 def write_urdf(path: str | Path, arm: PSM | None = None, **kwargs: Any) -> Path:
     """Write :func:`urdf_string` of ``arm`` to ``path`` atomically (no partial file on failure)."""
     return atomic_write_text(path, urdf_string(arm, **kwargs))
@@ -547,7 +573,7 @@ def main(argv: list[str] | None = None) -> int:
                            description="Write the URDF (with mimic joints, in the dVRK's joint values) of the "
                                        "dVRK PSM without wrist.")
     parser.add_argument("-o", "--output", required=True, help="URDF file to write (atomically)")
-    parser.add_argument("--params", help="parameter file (TOML or JSON, see examples/params_example.toml)")
+    add_arm_arguments(parser)
     parser.add_argument("--bodies", choices=BODY_SETS, default=None,
                         help="body set of the default arm: dvrk (default, the real mechanism) or notes (5 links)")
     parser.add_argument("--names", choices=NAME_SETS, default="dvrk",
@@ -559,16 +585,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.params and args.bodies:
             raise ValueError("--bodies cannot be combined with --params (the file describes the arm)")
-        from ._io import check_output_path
-
-        check_output_path(args.output, inputs=[args.params] if args.params else [])
-        if args.params:
-            from .params import load_params
-
-            arm = load_params(args.params)
-        else:
-            arm = PSM(bodies=args.bodies or "dvrk", backend="newton-euler")
-        path = write_urdf(args.output, arm, names=args.names)
+        if args.arm and args.bodies:
+            raise ValueError("--bodies cannot be combined with --arm (use --arm notes for the notes' chain)")
+        checked_output(args.output, inputs=[args.params] if args.params else [])
+        arm = arm_from_args(args, backend="newton-euler", bodies=args.bodies)
+        path = write_urdf(args.output, arm, names=args.names, tool=args.tool)
     except (ValueError, OSError, RuntimeError) as exc:     # RuntimeError: e.g. a stale generated module
         print(f"{parser.prog}: error: {exc}", file=sys.stderr)
         return 2
