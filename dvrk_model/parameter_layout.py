@@ -4,10 +4,10 @@ The generated code (:mod:`dvrk_model.codegen`) and the symbolic derivation
 (:mod:`dvrk_model.symbolic`) take the parameters as one flat vector: the geometry
 ``b, e, σ, γ`` (:data:`GEOMETRY_NAMES`), per body the 10 standard parameters
 (:data:`dvrk_model.newton_euler.BODY_PARAMETER_NAMES`, about the body frame's origin), per
-actuated joint the actuation terms (:data:`ACTUATION_TERMS`), then the gravity acceleration
-g0 in frame 0 (:data:`G0_NAMES`). This module sits at the bottom with the arm's definition
-(:mod:`dvrk_model.model`): it imports nothing above it, so both the generator and the
-symbolic derivation read the layout from here.
+actuated joint the actuation terms (:data:`dvrk_model.actuation.ACTUATION_TERMS`), then the gravity acceleration
+g0 in frame 0 (:data:`G0_NAMES`). This module sits with the algorithms (it reads the arm's
+description and the body parameters' order only), below both the generator and the symbolic
+derivation, which read the layout from here.
 
 >>> names = parameter_names("notes")
 >>> len(names), names[:5], names[-4:]
@@ -19,6 +19,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+from .actuation import ACTUATION_TERMS
 from .model import ACTUATED, EFFORT_UNITS, UNITS, psm_bodies
 from .newton_euler import BODY_PARAMETER_NAMES
 
@@ -27,8 +28,6 @@ __all__ = ["ACTUATION_TERMS", "G0_NAMES", "GEOMETRY_NAMES", "linear_parameter_na
 
 GEOMETRY_NAMES = ("b", "e", "sigma", "gamma")
 G0_NAMES = ("g0x", "g0y", "g0z")
-#: The actuation parameters of every actuated joint, in order (the same as dvrk_model.psm.ACTUATION_TERMS).
-ACTUATION_TERMS = ("coulomb", "viscous", "offset", "armature")
 
 
 class _AnyGeometry:

@@ -24,7 +24,7 @@ LAYERS: dict[str, int] = {
     # 1 the arm description (data): arms, bodies, actuation terms, inertials and parameter sets
     "arm": 1, "model": 1, "actuation": 1, "links": 1,
     # 2 algorithms: DH kinematics on a tree, Newton–Euler and its regressor, the B, C, g partition
-    "dh": 2, "newton_euler": 2, "dynamics": 2,
+    "dh": 2, "newton_euler": 2, "dynamics": 2, "parameter_layout": 2,
     # 3 evaluators of the rigid-body terms (one registry) and the generated code they run
     "evaluators": 3, "backends": 3, "generated": 3,
     # 4 the model: PSM = an arm + an evaluator + actuation
@@ -42,8 +42,6 @@ LAYER_NAMES = ("foundation", "arm description", "algorithms", "evaluators", "mod
 #: Known edges in modules that other branches are splitting (issue 18: codegen/symbolic by `simd`,
 #: mjcf/simulate by `robot`); each is (importer, imported). The integrator empties this list at merge.
 KNOWN_EDGES: set[tuple[str, str]] = {
-    ("codegen", "symbolic"),        # codegen ↔ symbolic: the parameter layout (simd splits codegen/)
-    ("symbolic", "codegen"),
     ("mjcf", "simulate"),           # simulate ↔ mjcf: result_from_samples (robot splits mujoco/)
     ("simulate", "mjcf"),
     ("identify", "__init__"),       # identify's report reads dvrk_model.__version__ (ident splits identify/)
