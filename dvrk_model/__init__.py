@@ -12,6 +12,7 @@ are used by the URDF export and the cross-checks (:mod:`dvrk_model.urdf`,
 (4, 4)
 """
 
+from . import _signals  # noqa: F401, I001 - first: Ctrl-C during the imports -> one line, exit 130
 from .dh import Chain, DHRow, Tree
 from .dynamics import ChainModel, TreeModel
 from .links import LinkInertial, cylinder_inertial, default_links

@@ -50,6 +50,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import IO, Any
 
+from . import _signals
 from ._limits import LIMITS, limit_value
 from ._validate import quote
 
@@ -58,6 +59,7 @@ __all__ = [
     "atomic_write_files",
     "atomic_write_text",
     "check_output_path",
+    "check_outputs",
     "read_bytes_limited",
     "read_text_limited",
     "sigint_deferred",
@@ -148,6 +150,68 @@ def check_output_path(path: str | os.PathLike[str], inputs: Iterable[Any] = ()) 
     return Path(target)
 
 
+# the formats matplotlib's Agg canvas writes (``fig.canvas.get_supported_filetypes()``, matplotlib 3.10),
+# for the outputs written by draw.save_figure, which picks the format from the suffix
+IMAGE_SUFFIXES = (".png", ".pdf", ".svg", ".svgz", ".eps", ".ps", ".jpg", ".jpeg", ".tif", ".tiff", ".webp",
+                  ".avif", ".gif", ".pgf", ".raw", ".rgba")
+PARAMETER_SUFFIXES = (".toml", ".json")
+
+
+def _suffixes_text(suffixes: tuple[str, ...]) -> str:
+    return suffixes[0] if len(suffixes) == 1 else ", ".join(suffixes[:-1]) + " or " + suffixes[-1]
+
+
+def check_outputs(*outputs: tuple[str, Any, Iterable[str] | str | None], inputs: Iterable[Any] = ()) -> list[Path]:
+    """Check every output of a command **before anything is written**; return their resolved paths.
+
+    ``outputs``: ``(option, path, suffixes)`` triples, e.g. ``("--plot", args.plot, IMAGE_SUFFIXES)``;
+    a ``None`` (or empty) path is an output not asked for and is skipped; ``suffixes`` is a tuple
+    of accepted endings (case-insensitive, ``".png"``), one string of them separated by spaces,
+    or ``None`` for any name. Raises a one-line ``ValueError`` naming the option if
+
+    - a path cannot be written (:func:`check_output_path`: a directory, a device, a missing
+      folder) or is one of ``inputs`` (``None`` entries skipped);
+    - a path does not end with one of its suffixes;
+    - two outputs are the same file (same name after resolving symlinks, or hard links to one
+      file) — ``fit -o X --report X`` would otherwise replace one output by the other.
+
+    >>> check_outputs(("-o", "a.toml", ".toml .json"), ("--plot", None, IMAGE_SUFFIXES))[0].name
+    'a.toml'
+    >>> check_outputs(("-o", "a.toml", None), ("--report", "./a.toml", None))
+    Traceback (most recent call last):
+    ...
+    ValueError: -o and --report are the same file a.toml; give each output its own path
+    >>> check_outputs(("--render", "k.txt", ".png"))
+    Traceback (most recent call last):
+    ...
+    ValueError: --render k.txt: expected a file name ending in .png; got .txt
+    """
+    inputs = [i for i in inputs if i is not None]
+    seen: list[tuple[str, str, Path]] = []
+    for option, path, suffixes in outputs:
+        if path is None or os.fspath(path) == "":
+            continue
+        given = os.fspath(path)
+        if isinstance(suffixes, str):
+            suffixes = tuple(suffixes.split())
+        if suffixes is not None:
+            suffixes = tuple(x.lower() for x in suffixes)
+            got = Path(given).suffix
+            if got.lower() not in suffixes:
+                raise ValueError(f"{option} {quote(given)}: expected a file name ending in {_suffixes_text(suffixes)}; "
+                                 f"got {quote(got) if got else 'no suffix'}")
+        try:
+            target = check_output_path(given, inputs)
+        except ValueError as exc:
+            raise ValueError(f"{option}: {exc}") from None
+        for other_option, other, other_target in seen:
+            if other_target == target or _same_file(os.fspath(other_target), os.fspath(target)):
+                raise ValueError(f"{other_option} and {option} are the same file {quote(other)}; "
+                                 "give each output its own path")
+        seen.append((option, given, target))
+    return [t for _, _, t in seen]
+
+
 def _umask() -> int:
     umask = os.umask(0)
     os.umask(umask)
@@ -191,23 +255,34 @@ def _unlink_quietly(path: str | None) -> None:
 @contextmanager
 def _temporary(target: Path, mode: str) -> Iterator[tuple[IO[Any], str]]:
     """A temporary file beside ``target``, removed if the block raises (or is interrupted)."""
-    fd: int | None = None
     tmp: str | None = None
     fh: IO[Any] | None = None
+    kw = {"encoding": "utf-8", "newline": "\n"} if mode == "w" else {}
     try:
-        with sigint_deferred():     # no KeyboardInterrupt between "created" and "tmp is known"
+        # No KeyboardInterrupt between "created" and "known, open and registered": the descriptor is
+        # owned by the file object from the moment it exists (closing it twice was the EBADF of issue 23).
+        with sigint_deferred():
             fd, tmp = tempfile.mkstemp(prefix=_temp_name(target), suffix=".tmp", dir=target.parent)
-        kw = {"encoding": "utf-8", "newline": "\n"} if mode == "w" else {}
-        fh = os.fdopen(fd, mode, **kw)
+            _signals.TEMPORARIES.add(tmp)
+            try:
+                fh = os.fdopen(fd, mode, **kw)
+            except BaseException:
+                os.close(fd)
+                raise
         yield fh, tmp
     except BaseException:
         with sigint_deferred():
-            if fh is not None:
-                fh.close()
-            elif fd is not None:
-                os.close(fd)
-            _unlink_quietly(tmp)
+            try:
+                if fh is not None:
+                    fh.close()
+            except OSError:          # e.g. a full disk on the final flush: the file goes anyway
+                pass
+            finally:
+                _unlink_quietly(tmp)
         raise
+    finally:
+        if tmp is not None:
+            _signals.TEMPORARIES.discard(tmp)
 
 
 @contextmanager
@@ -226,8 +301,10 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w", *, inputs: Iterab
         fh.flush()
         os.fsync(fh.fileno())
         fh.close()
-        os.chmod(tmp, _new_mode(target))
-        os.replace(tmp, target)
+        with sigint_deferred():      # replaced and unregistered, or neither
+            os.chmod(tmp, _new_mode(target))
+            os.replace(tmp, target)
+            _signals.TEMPORARIES.discard(tmp)
     _fsync_dir(target.parent)
 
 
@@ -292,12 +369,15 @@ def atomic_write_files(files: Mapping[Any, str | bytes], *, inputs: Iterable[Any
                 os.fsync(fh.fileno())
                 fh.close()
                 os.chmod(tmp, _new_mode(target))
+                _signals.TEMPORARIES.add(tmp)      # still there until the commit
         with sigint_deferred():
             _commit(targets, temps)
+            _signals.TEMPORARIES.difference_update(temps)
     except BaseException:
         with sigint_deferred():
             for tmp in temps:
                 _unlink_quietly(tmp)
+            _signals.TEMPORARIES.difference_update(temps)
         raise
     for folder in {t.parent for t in targets}:
         _fsync_dir(folder)

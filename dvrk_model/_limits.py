@@ -50,6 +50,8 @@ LIMITS: dict[str, Limit] = {
                           "`--params`, `params.load_params`"),
     "urdf_bytes": Limit(8 * MiB, "DVRK_MODEL_MAX_URDF_BYTES", "bytes", "size of a URDF file read",
                         "`check --urdf`"),
+    "mjcf_elements": Limit(100_000, "DVRK_MODEL_MAX_MJCF_ELEMENTS", "elements",
+                           "elements of an MJCF read, after expanding its `<replicate>` elements", "`check --mjcf`"),
     "urdf_links": Limit(1000, "DVRK_MODEL_MAX_URDF_LINKS", "links", "links (or joints) of a URDF read",
                         "`check --urdf`"),
     "recording_bytes": Limit(512 * MiB, "DVRK_MODEL_MAX_RECORDING_BYTES", "bytes", "size of a recording read",

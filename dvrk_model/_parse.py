@@ -32,7 +32,7 @@ from ._io import read_text_limited
 from ._limits import LIMITS, limit_value
 from ._validate import FLOAT_MAX, one_line, quote
 
-__all__ = ["SUFFIXES", "key_path", "load_document", "loads_document"]
+__all__ = ["SUFFIXES", "check_mjcf_size", "key_path", "load_document", "loads_document"]
 
 SUFFIXES = (".toml", ".json")
 
@@ -157,3 +157,73 @@ def load_document(path: str | os.PathLike[str], *, error: type[ValueError] = Val
         raise error(msg) from None
     except RecursionError:   # pragma: no cover - every recursive step is bounded above
         raise error(f"{where}: nested too deeply") from None
+
+
+# ---- an MJCF before MuJoCo reads it ----------------------------------------------------------------
+def check_mjcf_size(text: str, where: str = "MJCF") -> int:
+    """Refuse an MJCF whose ``<replicate>`` elements would expand it beyond the ``mjcf_elements``
+    limit, **before** MuJoCo parses it; return the number of elements after the expansion.
+
+    MuJoCo expands ``<replicate count="N">`` by copying its content N times; nested replicates
+    multiply, so a 1 kB file with six nested ``count="100"`` asks for 10¹² bodies and MuJoCo works
+    on it for minutes to hours. Here every element counts the product of the ``count`` of its
+    enclosing replicates (no copy is made), so the check takes microseconds. An XML error is left
+    to MuJoCo's own message (its reader is the authority on the format); a ``count`` that is not a
+    positive integer is refused here. Raises a one-line ``ValueError`` starting with ``where``.
+
+    >>> check_mjcf_size("<mujoco><worldbody><body/></worldbody></mujoco>")
+    3
+    >>> check_mjcf_size('<mujoco><replicate count="1000"><replicate count="1000"><geom/></replicate>'
+    ...                 '</replicate></mujoco>')
+    Traceback (most recent call last):
+    ...
+    ValueError: MJCF: <replicate> elements expand it to 1001002 elements, beyond the limit of 100000 elements ...
+    """
+    import xml.etree.ElementTree as ET
+
+    from ._limits import LIMITS, limit_value
+
+    maximum = limit_value("mjcf_elements")
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError:
+        return 0
+    total = 0
+    stack: list[tuple[ET.Element, int]] = [(root, 1)]
+    while stack:
+        element, factor = stack.pop()
+        total += factor
+        if total > maximum:
+            break
+        if element.tag == "replicate":
+            raw = element.get("count", "1")
+            try:
+                count = int(raw.strip())
+            except ValueError:
+                raise ValueError(f"{where}: <replicate count={quote(raw)}>: count must be a positive integer") from None
+            if count < 1:
+                raise ValueError(f"{where}: <replicate count={quote(raw)}>: count must be a positive integer")
+            factor *= count
+        stack.extend((child, factor) for child in element)
+    if total > maximum:
+        expanded = _expanded_size(root)
+        raise ValueError(f"{where}: <replicate> elements expand it to {expanded} elements, beyond the limit of "
+                         f"{int(maximum)} elements (nested replicates multiply); "
+                         f"{LIMITS['mjcf_elements'].how_to_change}")
+    return total
+
+
+def _expanded_size(root: Any) -> int:
+    """Elements of the MJCF after expanding every ``<replicate>`` (exact integer, no copy made)."""
+    total = 0
+    stack = [(root, 1)]
+    while stack:
+        element, factor = stack.pop()
+        total += factor
+        if element.tag == "replicate":
+            try:
+                factor *= max(int(element.get("count", "1").strip()), 1)
+            except ValueError:
+                pass
+        stack.extend((child, factor) for child in element)
+    return total

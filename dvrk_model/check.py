@@ -62,6 +62,7 @@ from typing import Any, Callable, Iterable
 import numpy as np
 
 from ._cli import OneLineParser, nonneg_int
+from ._parse import check_mjcf_size
 from ._validate import quote
 from ._report import CheckRow, all_passed, format_table, rows_to_json
 from .model import BODY_SETS, N_ACTUATED, TOOL_BODY
@@ -618,6 +619,8 @@ def main(argv: list[str] | None = None) -> int:
                 arm = PSM(bodies=args.bodies or "dvrk", backend="newton-euler")
             urdf_xml = _read_urdf(args.urdf) if args.urdf else None
             mjcf_xml = _read_urdf(args.mjcf, "MJCF") if args.mjcf else None
+            if mjcf_xml is not None:        # nested <replicate>s: refused before MuJoCo expands them
+                check_mjcf_size(mjcf_xml, quote(args.mjcf))
             rows = run_checks(arm, urdf_xml, args.samples, args.seed, progress, names=args.names, mjcf_xml=mjcf_xml)
             reason = generated_unavailable(arm)
             if reason:

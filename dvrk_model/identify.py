@@ -211,7 +211,7 @@ def _rows(rows: np.ndarray, base: int = 0) -> str:
 
 def _read_table(path: Path, header: bool) -> tuple[list[str] | None, np.ndarray]:
     """Comma-separated numbers; every row the same number of fields (error names the line)."""
-    text = read_text_limited(path, RECORDING_MAX_BYTES, what="recording")
+    text = read_text_limited(path, "recording_bytes", what="recording")  # its env variable applies
     lines = [(i + 1, ln) for i, ln in enumerate(text.splitlines()) if ln.strip() and not ln.lstrip().startswith("#")]
     if not lines:
         raise ValueError(f"{path}: the recording is empty")
@@ -1440,12 +1440,10 @@ def _load(args: argparse.Namespace, bodies: str | None = None) -> PSM:
 
 
 def _cmd_fit(args: argparse.Namespace) -> int:
-    from ._io import check_output_path
+    from ._io import check_outputs
 
     inputs = [args.data, args.params]
-    for out in (args.output, args.report, args.plot):
-        if out is not None:
-            check_output_path(out, inputs)
+    check_outputs(("-o", args.output, None), ("--report", args.report, None), ("--plot", args.plot, ".png"), inputs=inputs)
     options = _processing(args)
     rec = read_recording(args.data, args.format, args.rate)
     if rec.tau is None:
@@ -1555,11 +1553,9 @@ def _cmd_predict(args: argparse.Namespace) -> int:
 
 
 def _cmd_excite(args: argparse.Namespace) -> int:
-    from ._io import check_output_path
+    from ._io import check_outputs
 
-    for out in (args.output, args.plot):
-        if out is not None:
-            check_output_path(out, [args.params])
+    check_outputs(("-o", args.output, None), ("--plot", args.plot, ".png"), inputs=[args.params])
     if args.periods < 1:
         raise ValueError(f"--periods must be ≥ 1; got {args.periods}")
     arm = _load(args, args.bodies)

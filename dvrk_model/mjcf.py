@@ -847,13 +847,20 @@ class MujocoArm:
 
     def forward(self, qbar: Any, qbar_d: Any, tau: Any) -> np.ndarray:
         """``mj_forward`` at (q̄, q̄̇) with joint forces ``tau`` (q̄ coordinates, on the actuated joints,
-        through ``qfrc_applied``; ``ctrl`` = 0): MuJoCo's q̄̈ (3,)."""
-        mj, d = self.mj, self.data
+        through ``qfrc_applied``; ``ctrl`` = 0): MuJoCo's q̄̈ (3,). Joint-limit constraints are off for
+        this call, as in :meth:`PSM.forward_dynamics` (a state outside the limits, e.g. home when the
+        limits exclude it, would otherwise get MuJoCo's limit force)."""
+        mj, d, opt = self.mj, self.data, self.model.opt
         self.set_state(qbar, qbar_d)
         d.ctrl[:] = 0.0
         d.qfrc_applied[:] = 0.0
         d.qfrc_applied[self.vadr] = self.S @ np.asarray(tau, float)
-        mj.mj_forward(self.model, d)
+        flags = opt.disableflags
+        opt.disableflags = flags | int(mj.mjtDisableBit.mjDSBL_LIMIT)
+        try:
+            mj.mj_forward(self.model, d)
+        finally:
+            opt.disableflags = flags
         return self.S @ d.qacc[self.vadr]
 
 
@@ -1222,11 +1229,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{parser.prog}: error: give -o/--output PATH (and/or --render PNG) (see --help)", file=sys.stderr)
         return 2
     try:
-        from ._io import check_output_path
+        from ._io import IMAGE_SUFFIXES, check_outputs
 
-        for out in (args.output, args.render):
-            if out:
-                check_output_path(out, inputs=[args.params] if args.params else [])
+        check_outputs(("-o", args.output, None), ("--render", args.render, IMAGE_SUFFIXES), inputs=[args.params])
         if args.params:
             from .params import load_params
 

@@ -80,6 +80,7 @@ from typing import Any
 import numpy as np
 
 from ._io import atomic_write_text
+from ._parse import key_path
 from .links import PARAMETER_SETS, LinkInertial, default_links, identified_defaults
 from .model import ACTUATED, BODY_SETS, EFFORT_UNITS, N_ACTUATED, UNITS, psm_bodies
 from .newton_euler import BODY_PARAMETER_NAMES, N_BODY_PARAMETERS
@@ -119,7 +120,7 @@ def parse_params(data: Any, where: str = "params") -> PSM:
         raise ParamsError(f"{where}: the file must hold a table of keys {', '.join(TOP_KEYS)}; got {_kind(data)}")
     unknown = [k for k in data if k not in TOP_KEYS]
     if unknown:
-        raise ParamsError(f"{where}: {unknown[0]}: unknown key; expected one of {', '.join(TOP_KEYS)}")
+        raise ParamsError(f"{where}: {key_path((unknown[0],))}: unknown key; expected one of {', '.join(TOP_KEYS)}")
     description = data.get("description", "")
     if not isinstance(description, str):
         raise ParamsError(f"{where}: description: must be text; got {_kind(description)}")
@@ -185,7 +186,7 @@ def _table(where: str, key: str, x: Any, allowed: tuple[str, ...]) -> dict[str, 
         raise ParamsError(f"{where}: {key}: must be a table with keys {', '.join(allowed)}; got {_kind(x)}")
     unknown = [k for k in x if k not in allowed]
     if unknown:
-        raise ParamsError(f"{where}: {key}.{unknown[0]}: unknown key; expected one of {', '.join(allowed)}")
+        raise ParamsError(f"{where}: {key_path((key, unknown[0]))}: unknown key; expected one of {', '.join(allowed)}")
     return x
 
 
@@ -219,7 +220,7 @@ def _links(where: str, x: Any, names: tuple[str, ...], defaults: tuple[LinkInert
                           f"({', '.join(names)}); got {_kind(x)}{extra}")
     unknown = [k for k in x if k not in names]
     if unknown:
-        raise ParamsError(f"{where}: links.{unknown[0]}: unknown body; the bodies are {', '.join(names)}")
+        raise ParamsError(f"{where}: {key_path(('links', unknown[0]))}: unknown body; the bodies are {', '.join(names)}")
     return tuple(_link(where, f"links.{name}", name, x[name]) if name in x else default
                  for name, default in zip(names, defaults))
 
@@ -256,7 +257,7 @@ def _actuation(where: str, x: Any, base: Actuation) -> Actuation:
                           f"({', '.join(ACTUATED)}); got {_kind(x)}")
     unknown = [k for k in x if k not in ACTUATED]
     if unknown:
-        raise ParamsError(f"{where}: actuation.{unknown[0]}: unknown joint; the actuated joints are "
+        raise ParamsError(f"{where}: {key_path(('actuation', unknown[0]))}: unknown joint; the actuated joints are "
                           f"{', '.join(ACTUATED)}")
     values = {term: np.array(getattr(base, term), dtype=float) for term in ACTUATION_TERMS}
     for j, joint in enumerate(ACTUATED):

@@ -530,10 +530,11 @@ def test_sigint_inside_temporary_creation_leaves_nothing(tmp_path, monkeypatch):
 @pytest.mark.skipif(not MAIN_THREAD, reason="SIGINT reaches the main thread only")
 def test_sigint_deferred_delivers_after_the_block():
     events = []
+    before = signal.getsignal(signal.SIGINT)     # Python's, or dvrk_model._signals' (which behaves as Python's here)
     with pytest.raises(KeyboardInterrupt), sigint_deferred():
         os.kill(os.getpid(), signal.SIGINT)
         events.append("block finished")
-    assert events == ["block finished"] and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert events == ["block finished"] and signal.getsignal(signal.SIGINT) is before
 
 
 def _set(tmp_path, names=("psm_dynamics.py", "psm_dynamics.c", "psm_dynamics.h")):
@@ -1110,3 +1111,280 @@ def test_a_joint_name_with_a_newline_stays_on_one_line(tmp_path, capsys):
     assert check.main(["--urdf", str(bad), "--quiet", "--samples", "1"]) == EXIT_BAD_INPUT
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "'evil\\nsecond line'" in err
+
+
+# ==== issue 23: the hostile inputs of a newcomer's first hour ===============================================
+# A sitecustomize that sends SIGINT to its own process when the module TRIGGER is first looked for: a Ctrl-C
+# that lands deterministically inside a given import (the signal is handled in the finder's frame, inside
+# importlib's machinery).
+_SIGINT_AT_IMPORT = """
+import os, signal, sys
+
+TRIGGER = os.environ["SIGINT_AT_IMPORT"]
+
+class _Finder:
+    fired = False
+
+    def find_spec(self, name, path=None, target=None):
+        if name == TRIGGER and not _Finder.fired:
+            _Finder.fired = True
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(1000):      # let the handler run here, inside the import
+                pass
+        return None
+
+sys.meta_path.insert(0, _Finder())
+"""
+
+
+def _run_interrupted_at_import(tmp_path, trigger: str, argv: list[str], cwd=None):
+    site = tmp_path / "site"
+    site.mkdir(exist_ok=True)
+    (site / "sitecustomize.py").write_text(_SIGINT_AT_IMPORT)
+    env = {**os.environ, "PYTHONPATH": f"{site}{os.pathsep}{ROOT}", "SIGINT_AT_IMPORT": trigger}
+    env.pop("DVRK_MODEL_TRACEBACK", None)
+    return subprocess.run([PYTHON, *argv], capture_output=True, text=True, timeout=SUBPROCESS_TIMEOUT * 2,
+                          cwd=cwd or tmp_path, env=env, check=False)
+
+
+def test_the_hazard_of_ctrl_c_inside_a_guarded_import_is_real(tmp_path):
+    """Control: trimesh (imported by yourdfpy) guards its scipy import with ``except BaseException``, so
+    without dvrk_model's handler a Ctrl-C there is swallowed and the program goes on (issue 23: ``check
+    --samples 200`` interrupted 0.5–1.2 s in exited 0)."""
+    pytest.importorskip("yourdfpy")
+    r = _run_interrupted_at_import(tmp_path, "scipy.spatial", ["-c", "import yourdfpy; print('went on')"])
+    assert r.returncode == 0 and "went on" in r.stdout
+
+
+@pytest.mark.parametrize("trigger", ["numpy", "numpy.linalg", "scipy.spatial", "dvrk_model.urdf"])
+def test_ctrl_c_during_the_imports_exits_130_in_one_line(tmp_path, trigger):
+    """Issue 23, Ctrl-C: during the imports — numpy's (its 35-line "importing the numpy C-extensions
+    failed"), the guarded one of trimesh (swallowed: exit 0), the package's own — exit 130, one line."""
+    r = _run_interrupted_at_import(tmp_path, trigger, ["-m", "dvrk_model.check", "--samples", "200", "--quiet"])
+    assert r.returncode == EXIT_INTERRUPTED, (r.returncode, r.stderr[-2000:])
+    assert _one_line(r.stderr) == "python -m dvrk_model.check: interrupted" and r.stdout == ""
+
+
+def test_ctrl_c_during_an_import_removes_the_temporary_of_an_open_output(tmp_path):
+    """Issue 23, Ctrl-C: the import-time handler ends the process at once, so it removes the temporary
+    files the atomic writers registered: the old output stays, no ``.NAME.XXXXXXXX.tmp`` is left."""
+    out = tmp_path / "out.txt"
+    out.write_text("old")
+    code = ("import sys\nfrom dvrk_model._io import atomic_open\n"
+            "with atomic_open(sys.argv[1]) as fh:\n    fh.write('new')\n    import json.decoder\n")
+    r = _run_interrupted_at_import(tmp_path, "json.decoder", ["-c", code, str(out)])
+    assert r.returncode == EXIT_INTERRUPTED and _one_line(r.stderr).endswith("interrupted")
+    assert out.read_text() == "old" and sorted(p.name for p in tmp_path.iterdir()) == ["out.txt", "site"]
+
+
+def test_the_import_handler_is_python_s_default_outside_imports():
+    """Outside an import the handler raises ``KeyboardInterrupt`` like Python's, so ``run_main`` and the
+    atomic writers clean up as before; an application's own handler is never replaced."""
+    from dvrk_model import _signals
+
+    with pytest.raises(KeyboardInterrupt):
+        _signals._handler(signal.SIGINT, sys._getframe())
+    r = _run("import signal\nsignal.signal(signal.SIGINT, lambda *a: None)\nimport dvrk_model, dvrk_model._signals as s\n"
+             "print(s.installed())")
+    assert r.stdout.strip() == "False"
+    r = _run("import dvrk_model._signals as s\nprint(s.installed())")
+    assert r.stdout.strip() == "True"
+
+
+@pytest.mark.skipif(not MAIN_THREAD, reason="SIGINT reaches the main thread only")
+def test_sigint_just_after_the_temporary_is_opened_leaves_nothing(tmp_path, monkeypatch):
+    """Issue 23, Ctrl-C: a SIGINT just after the temporary file was opened (``os.fdopen`` returned) gave
+    ``[Errno 9] Bad file descriptor`` (the descriptor was closed twice), exit 2 and a stray
+    ``.NAME.XXXXXXXX.tmp`` → ``KeyboardInterrupt`` (exit 130), the old output kept, nothing left."""
+    from dvrk_model import _signals
+
+    dest = tmp_path / "out.urdf"
+    dest.write_text("old")
+    monkeypatch.setattr(os, "fdopen", _interrupting(os.fdopen))
+    with pytest.raises(KeyboardInterrupt):
+        atomic_write_text(dest, "new")
+    with pytest.raises(KeyboardInterrupt):
+        atomic_write_files({dest: "new", tmp_path / "b.txt": "b"})
+    assert dest.read_text() == "old" and sorted(p.name for p in tmp_path.iterdir()) == ["out.urdf"]
+    assert not _signals.TEMPORARIES
+
+
+def test_temporaries_are_registered_while_they_exist(tmp_path):
+    from dvrk_model import _signals
+
+    with atomic_open(tmp_path / "a.txt") as fh:
+        fh.write("x")
+        (tmp,) = _signals.TEMPORARIES
+        assert Path(tmp).parent == tmp_path and Path(tmp).name.startswith(".a.txt.")
+    assert not _signals.TEMPORARIES and (tmp_path / "a.txt").read_text() == "x"
+
+
+def _sigint_when_a_temporary_appears(argv: list[str], folder: Path, out: Path, poll_limit: float = 60.0):
+    """Run ``python -m argv`` in ``folder``; send SIGINT as soon as a ``.tmp`` file appears there."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen([PYTHON, "-m", *argv], cwd=folder, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    t0 = time.monotonic()
+    try:
+        while proc.poll() is None and time.monotonic() - t0 < poll_limit:
+            if any(p.name.endswith(".tmp") for p in folder.iterdir()):
+                break
+            time.sleep(0.0002)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=SUBPROCESS_TIMEOUT)
+    finally:
+        proc.kill()
+    return proc.returncode, err
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("argv", [["dvrk_model.urdf", "-o", "out.xml"], ["dvrk_model.mjcf", "-o", "out.xml"]])
+def test_sigint_when_the_temporary_appears_keeps_the_old_output(tmp_path, argv):
+    """Issue 23, Ctrl-C (the real race, 5 runs): exit 130 (or 0 if the write had finished), one line, the
+    output old or complete, never a stray temporary."""
+    if argv[0] == "dvrk_model.mjcf":
+        pytest.importorskip("mujoco")
+    out = tmp_path / "out.xml"
+    for _ in range(5):
+        out.write_text("old")
+        code, err = _sigint_when_a_temporary_appears(argv, tmp_path, out)
+        assert code in (EXIT_INTERRUPTED, EXIT_OK), (code, err)
+        assert len(err.strip().splitlines()) <= 1 and "Traceback" not in err and "Errno" not in err, err
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["out.xml"]
+        assert out.read_text() == "old" or out.read_text().rstrip().endswith(">")
+
+
+# ---- two outputs, one file: every output checked before anything is written ---------------------------
+def test_check_outputs_refuses_duplicates_suffixes_and_inputs(tmp_path):
+    from dvrk_model._io import IMAGE_SUFFIXES, check_outputs
+
+    a, link = tmp_path / "a.toml", tmp_path / "link.toml"
+    a.write_text("x")
+    link.symlink_to(a)
+    assert check_outputs(("-o", a, None), ("--plot", None, ".png"), ("--report", tmp_path / "r.md", None)) == \
+        [a, tmp_path / "r.md"]
+    for outputs, pattern in [
+        ((("-o", a, None), ("--report", a, None)), "-o and --report are the same file"),
+        ((("-o", a, None), ("--report", link, None)), "-o and --report are the same file"),
+        ((("--render", tmp_path / "bad.txt", IMAGE_SUFFIXES),), r"--render .*bad\.txt: expected a file name ending in "
+                                                                r"\.png, \.pdf, .* or \.rgba; got \.txt"),
+        ((("--plot", tmp_path / "noext", ".png"),), "expected a file name ending in .png; got no suffix"),
+        ((("-o", tmp_path / "no" / "dir.toml", None),), "-o: output folder .* does not exist"),
+    ]:
+        with pytest.raises(ValueError, match=pattern) as info:
+            check_outputs(*outputs)
+        assert "\n" not in str(info.value)
+    with pytest.raises(ValueError, match="-o: output path .* is the input file"):
+        check_outputs(("-o", a, None), inputs=[None, link])
+
+
+def _cli(module: str, argv: list[str], capsys) -> tuple[int, str]:
+    main = importlib.import_module(module).main
+    code = run_main(main, argv, prog=module)
+    return code, capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["fit", "--data", "{rec}", "-o", "X.toml", "--report", "X.toml"], "-o and --report are the same file"),
+    (["fit", "--data", "{rec}", "-o", "X.toml", "--plot", "X.toml"], "--plot X.toml: expected a file name ending in .png"),
+    (["fit", "--data", "{rec}", "-o", "X.png", "--plot", "X.png"], "-o and --plot are the same file"),
+    (["excite", "-o", "X.png", "--plot", "X.png"], "-o and --plot are the same file"),
+])
+def test_two_outputs_one_file_is_refused_before_anything_is_written(tmp_path, monkeypatch, capsys, argv, expected):
+    """Issue 23: ``identify fit -o X --report X`` (and ``--plot X``, ``excite -o X --plot X``) replaced one
+    output by the other and exited 0 → exit 2, one line, nothing written."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "rec.csv").write_text("t,yaw,pitch,insertion\n0,0,0,0\n")
+    code, err = _cli("dvrk_model.identify", [a.replace("{rec}", "rec.csv") for a in argv], capsys)
+    assert code == EXIT_BAD_INPUT and expected in _one_line(err)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rec.csv"]
+
+
+def test_mjcf_with_a_bad_render_name_writes_nothing(tmp_path, monkeypatch, capsys):
+    """Issue 23: ``mjcf -o K.xml --render bad.txt`` wrote K.xml, then failed on the suffix → nothing written."""
+    pytest.importorskip("mujoco")
+    monkeypatch.chdir(tmp_path)
+    code, err = _cli("dvrk_model.mjcf", ["-o", "K.xml", "--render", "bad.txt"], capsys)
+    assert code == EXIT_BAD_INPUT and "--render bad.txt: expected a file name ending in .png" in _one_line(err)
+    assert list(tmp_path.iterdir()) == []
+
+
+# ---- messages: a parameter-file key with a line break is quoted by every command ----------------------
+@pytest.mark.parametrize("module, argv", [("dvrk_model.urdf", ["-o", "o.urdf"]), ("dvrk_model.check", ["--samples", "1"]),
+                                          ("dvrk_model.mjcf", ["-o", "o.xml"]), ("dvrk_model.simulate", [])])
+@pytest.mark.parametrize("doc, shown", [('"bad\\nkey" = 1\n', "['bad\\nkey']: unknown key"),
+                                        ('[geometry]\n"e\\nx" = 1\n', "geometry['e\\nx']: unknown key"),
+                                        ('[links]\n"a\\nb" = 1\n', "links['a\\nb']: unknown body"),
+                                        ('[actuation]\n"a\\nb" = 1\n', "actuation['a\\nb']: unknown joint")])
+def test_a_key_with_a_newline_is_quoted_by_every_command(tmp_path, monkeypatch, capsys, module, argv, doc, shown):
+    """Issue 23: echoed raw (two stderr lines) by urdf and check, cut to ``k.toml: bad`` by mjcf and simulate."""
+    if module == "dvrk_model.mjcf":
+        pytest.importorskip("mujoco")
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "k.toml").write_text(doc)
+    code, err = _cli(module, [*argv, "--params", "k.toml"], capsys)
+    assert code == EXIT_BAD_INPUT and f"k.toml: {shown}" in _one_line(err)
+
+
+# ---- limits ------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("value, expected", [("1000", "larger than the limit of 1000 bytes; set the environment "
+                                                      "variable DVRK_MODEL_MAX_RECORDING_BYTES"),
+                                             ("abc", "DVRK_MODEL_MAX_RECORDING_BYTES must be a number > 0")])
+def test_identify_predict_obeys_the_recording_size_limit(tmp_path, monkeypatch, capsys, value, expected):
+    """Issue 23: ``DVRK_MODEL_MAX_RECORDING_BYTES`` (=1000 or =abc) was ignored by ``identify predict``."""
+    rec = tmp_path / "rec.csv"
+    rec.write_text("t,yaw,pitch,insertion\n" + "".join(f"{i / 100},0,0,0\n" for i in range(200)))
+    monkeypatch.setenv("DVRK_MODEL_MAX_RECORDING_BYTES", value)
+    code, err = _cli("dvrk_model.identify", ["predict", "--data", str(rec), "--format", "csv",
+                                             "-o", str(tmp_path / "p.csv")], capsys)
+    assert code == EXIT_BAD_INPUT and expected in _one_line(err)
+    assert not (tmp_path / "p.csv").exists()
+
+
+def _nested_replicates(levels: int, count: int) -> str:
+    return ("<mujoco><worldbody>" + f'<replicate count="{count}" offset="0 0 0.01">' * levels + '<geom size="0.1"/>'
+            + "</replicate>" * levels + "</worldbody></mujoco>")
+
+
+def test_check_mjcf_size_counts_the_expansion_exactly():
+    from dvrk_model._parse import check_mjcf_size
+
+    # closed form: mujoco, worldbody, then replicate level k (k = 1..L) appears count^(k-1) times, geom count^L
+    for levels, count in [(0, 7), (1, 7), (3, 7), (2, 300)]:
+        expected = 2 + sum(count ** (k - 1) for k in range(1, levels + 1)) + count ** levels
+        assert check_mjcf_size(_nested_replicates(levels, count)) == expected
+    for bad in ("-1", "0", "x", "1.5"):
+        with pytest.raises(ValueError, match=r"count must be a positive integer"):
+            check_mjcf_size(f'<mujoco><replicate count="{bad}"/></mujoco>', "f.xml")
+
+
+def test_check_refuses_nested_replicates_before_mujoco_reads_them(tmp_path):
+    """Issue 23: ``check --mjcf`` of a 1 kB MJCF with nested ``<replicate>`` hung (> 120 s) → refused, exit 2."""
+    path = tmp_path / "rep.xml"
+    path.write_text(_nested_replicates(6, 100))
+    assert path.stat().st_size < 1024
+    r = subprocess.run([PYTHON, "-m", "dvrk_model.check", "--mjcf", str(path), "--samples", "1", "--quiet"],
+                       capture_output=True, text=True, timeout=SUBPROCESS_TIMEOUT * 2, cwd=ROOT,
+                       env={**os.environ, "PYTHONPATH": str(ROOT)})
+    line = _one_line(r.stderr)
+    assert r.returncode == EXIT_BAD_INPUT and "expand it to 1010101010103 elements, beyond the limit of 100000" in line
+    assert "DVRK_MODEL_MAX_MJCF_ELEMENTS" in line
+
+
+@pytest.mark.parametrize("lower, upper", [([0.2, 0.1, 0.05], None), ([0.0, 0.0, 0.0], [1.0, 0.5, 0.1])])
+def test_limits_that_exclude_or_touch_home_do_not_fail_the_mujoco_rows(tmp_path, capsys, lower, upper):
+    """Issue 23: limits excluding (or touching) the home pose made the "MuJoCo MJCF --rigid: qacc" row fail
+    (6.4e+01): MuJoCo added its joint-limit force at home; PSM.forward_dynamics has none."""
+    pytest.importorskip("mujoco")
+    from dvrk_model import check
+
+    text = (ROOT / "examples" / "params_example.toml").read_text()
+    text = re.sub(r"(?m)^lower = .*$", f"lower = {lower}", text)
+    if upper is not None:
+        text = re.sub(r"(?m)^upper = .*$", f"upper = {upper}", text)
+    params = tmp_path / "lim.toml"
+    params.write_text(text)
+    code = check.main(["--params", str(params), "--samples", "3", "--quiet"])
+    out, err = capsys.readouterr()
+    assert code == EXIT_OK, "\n".join(ln for ln in out.splitlines() if "FAIL" in ln) + err
+    assert re.search(r"MuJoCo MJCF --rigid: qacc .* pass", out)
