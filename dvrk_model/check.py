@@ -64,7 +64,7 @@ import numpy as np
 from ._cli import OneLineParser, nonneg_int
 from ._parse import check_mjcf_size
 from ._validate import quote
-from ._report import CheckRow, all_passed, format_table, rows_to_json
+from ._report import CheckRow, all_passed, backend_line, format_table, rows_to_json
 from .model import BODY_SETS, N_ACTUATED, TOOL_BODY
 from .psm import PSM, Actuation
 from .urdf import (
@@ -635,7 +635,10 @@ def main(argv: list[str] | None = None) -> int:
             source = args.urdf or "URDF generated from the model"
             title = (f"dvrk_model.check: {source} vs model ({args.params or 'default parameters'}, "
                      f"{arm.body_set} bodies, n = {arm.n}); home + {args.samples} random states, seed {args.seed}")
-            meta = {"urdf": args.urdf, "params": args.params, "bodies": arm.body_set}
+            backend = backend_line()        # which code ran, and why not the compiled extension
+            title += "\n" + backend
+            meta = {"urdf": args.urdf, "params": args.params, "bodies": arm.body_set,
+                    "backend": backend.removeprefix("backend: ")}
     except (ValueError, OSError, RuntimeError) as exc:     # RuntimeError: e.g. a stale generated module
         print(f"{parser.prog}: error: {exc}", file=sys.stderr)
         return 2
