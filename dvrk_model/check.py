@@ -1,4 +1,4 @@
-"""Cross-checks of the hand-written model against Pinocchio, yourdfpy and the identities of SPEC.md.
+"""Cross-checks of the hand-written model against Pinocchio, yourdfpy and the identities of docs/model.md.
 
 ``python -m dvrk_model.check`` prints one row per comparison (largest error over
 the sampled states, the tolerance, pass/FAIL) and exits 0 only if every row
@@ -15,11 +15,11 @@ Pinocchio and yourdfpy result is brought back to q̄ and DH frame 0 through
 :class:`dvrk_model._pin.Readings` (signs, permutations, the rotation X: exact maps), and
 compared there. Rows (errors are the largest absolute difference, SI units):
 
-- ``SPEC §…``: identities of the model itself (RCM, p5 = p4 + d5 z4, full DH =
-  polar DH, home pose), SPEC §4–§6;
+- ``model §…``: identities of the model itself (sections of docs/model.md) (RCM, p5 = p4 + d5 z4, full DH =
+  polar DH, home pose), docs/model.md §4–§6;
 - ``pin mimic: …``: Pinocchio reading the URDF with ``mimic=True`` (nq = 3, the dVRK's
   joint values): tool-frame pose and Jacobian, the rcm frame, every body's link frame
-  (against the DH frames: the geometry, which the tool pose does not depend on, SPEC §6),
+  (against the DH frames: the geometry, which the tool pose does not depend on, docs/model.md §6),
   ``rnea``, ``crba`` (WORLD convention), ``nonLinearEffects − computeGeneralizedGravity``
   against C̄ q̄̇, gravity, forward dynamics ``solve(M + armature, τ − nle − friction)``,
   joint limits, the URDF's ``damping``/``friction`` against ``arm.actuation``, and ``rnea`` with
@@ -46,7 +46,7 @@ compared there. Rows (errors are the largest absolute difference, SI units):
 The rows against Pinocchio and yourdfpy always use the hand-written Newton–Euler
 (``PSM(backend="newton-euler")``), whatever backend the arm passed in uses.
 
-See SPEC §10 for the Pinocchio 4.1.0 mimic bugs these rows avoid (:mod:`dvrk_model._pin`).
+See docs/model.md §14 for the Pinocchio 4.1.0 mimic bugs these rows avoid (:mod:`dvrk_model._pin`).
 Gravity ``g0`` (m/s², frame 0) is the model's; the URDF does not carry it (Pinocchio gets
 ``X g0`` in ``base_link``).
 """
@@ -220,18 +220,18 @@ def _err(a: Any, b: Any) -> np.ndarray:
 
 
 def spec_rows(arm: PSM, states: States) -> list[CheckRow]:
-    """Identities of SPEC §4–§6 on the model's own kinematics (no URDF involved)."""
+    """Identities of docs/model.md §4–§6 on the model's own kinematics (no URDF involved)."""
     g = arm.geometry
     F = arm.frames(states.qbar)                       # (n, 6, 4, 4)
     p4, z4, p5 = F[:, TOOL_BODY, :3, 3], F[:, TOOL_BODY, :3, 2], F[:, TOOL_BODY + 1, :3, 3]
     d5 = arm.joint_map(states.qbar)[:, TOOL_BODY]
     home = arm.fk(np.zeros(N_ACTUATED))
     return [
-        _row("SPEC §4: RCM p4 + b cosγ z4 = 0", _err(p4 + g.b * np.cos(g.gamma) * z4, 0 * p4), TOL_KINEMATICS),
-        _row("SPEC §4: p5 = p4 + d5 z4", _err(p5, p4 + d5[:, None] * z4), TOL_KINEMATICS),
-        _row("SPEC §6: full DH T05 = polar DH T03", _err(arm.fk(states.qbar), arm.polar_fk(states.qbar)),
+        _row("model §4: RCM p4 + b cosγ z4 = 0", _err(p4 + g.b * np.cos(g.gamma) * z4, 0 * p4), TOL_KINEMATICS),
+        _row("model §4: p5 = p4 + d5 z4", _err(p5, p4 + d5[:, None] * z4), TOL_KINEMATICS),
+        _row("model §6: full DH T05 = polar DH T03", _err(arm.fk(states.qbar), arm.polar_fk(states.qbar)),
              TOL_KINEMATICS),
-        _row("SPEC §5: home tip at RCM, z5 = -x0", [np.abs(home[:3, 3]).max(),
+        _row("model §5: home tip at RCM, z5 = -x0", [np.abs(home[:3, 3]).max(),
                                                      np.abs(home[:3, 2] - (-1, 0, 0)).max()], TOL_KINEMATICS),
     ]
 
@@ -247,7 +247,7 @@ def _progress(it: Iterable[Any], show: bool, desc: str) -> Iterable[Any]:
 
 
 def _friction(act: Actuation, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-    """Rotor inertia and joint friction (..., 3), written out here from SPEC §13 (not psm's code):
+    """Rotor inertia and joint friction (..., 3), written out here from docs/model.md §10 (not psm's code):
     ``I_a q̄̈ + f_c sign(q̄̇) + f_v q̄̇ + f_o`` with sign(0) = 0."""
     out = np.empty(np.broadcast_shapes(np.shape(qd), np.shape(qdd)))
     for j in range(N_ACTUATED):
@@ -461,7 +461,7 @@ def _X() -> np.ndarray:
 
 def run_checks(arm: PSM | None = None, urdf_xml: str | None = None, samples: int = DEFAULT_SAMPLES,
                seed: int = 0, progress: bool = False, names: str = "dvrk", mjcf_xml: str | None = None) -> list[CheckRow]:
-    """Every row: SPEC identities, Pinocchio (two readings), friction, yourdfpy, the generated code and,
+    """Every row: the identities of docs/model.md, Pinocchio (two readings), friction, yourdfpy, the generated code and,
     when MuJoCo is installed, the MJCF in MuJoCo (``mjcf_xml``, default :func:`dvrk_model.mjcf.mjcf_string`).
 
     ``urdf_xml`` defaults to :func:`~dvrk_model.urdf.urdf_string` of ``arm`` with joint names
@@ -570,7 +570,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = OneLineParser(
         prog="python -m dvrk_model.check",
         description="Cross-check the hand-written PSM model against its URDF read by Pinocchio "
-                    "(with and without mimic joints) and yourdfpy, and against the identities of SPEC.md.")
+                    "(with and without mimic joints) and yourdfpy, and against the identities of docs/model.md.")
     parser.add_argument("--samples", type=nonneg_int, default=DEFAULT_SAMPLES,
                         help=f"random states within the limits, besides home (default {DEFAULT_SAMPLES})")
     parser.add_argument("--seed", type=nonneg_int, default=0, help="seed of np.random.default_rng (default 0)")
@@ -579,7 +579,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--names", choices=NAME_SETS, default="dvrk",
                         help="joint names of the generated URDF: dvrk (yaw, pitch, insertion; default) or outer")
     parser.add_argument("--urdf", metavar="PATH", help="check this URDF file (default: generate it from the model)")
-    parser.add_argument("--params", metavar="FILE", help="parameter file (TOML/JSON) of the model; default SPEC §11")
+    parser.add_argument("--params", metavar="FILE", help="parameter file (TOML/JSON) of the model; default: the identified set (docs/model.md §13)")
     parser.add_argument("--mjcf", metavar="PATH", help="check this MJCF file in MuJoCo (default: generate it)")
     parser.add_argument("--json", action="store_true", help="print the rows as JSON instead of a table")
     parser.add_argument("--robot", metavar="NAME", help="instead, run dvrk_model.robots' checks for robot NAME")

@@ -284,7 +284,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--bodies", choices=BODY_SETS, default="dvrk",
                    help="dvrk: the real mechanism's bodies (default); notes: the notes' 5-link chain")
     p.add_argument("--geometry", type=finite_float, nargs=4, default=None, metavar=("B", "E", "SIGMA", "GAMMA"),
-                   help="arm geometry [m, m, rad, rad] (default: SPEC §11)")
+                   help="arm geometry [m, m, rad, rad] (default: docs/model.md §13)")
     p.add_argument("--g0", type=finite_float, nargs=3, default=None, metavar=("GX", "GY", "GZ"),
                    help="gravity in frame 0 [m/s²], sets which way is down (default "
                         f"{' '.join(f'{x:g}' for x in DEFAULT_G0)})")

@@ -1363,7 +1363,7 @@ def _add_backend(p: argparse.ArgumentParser) -> None:
 def _parser() -> argparse.ArgumentParser:
     from ._cli import OneLineParser, finite_float, nonneg_int, positive_float
 
-    top = OneLineParser(prog=PROG, description="Identify the PSM's dynamics from a dVRK recording (SPEC §13): "
+    top = OneLineParser(prog=PROG, description="Identify the PSM's dynamics from a dVRK recording (docs/model.md §11): "
                         "fit parameters, predict efforts, design an excitation trajectory.")
     sub = top.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
 

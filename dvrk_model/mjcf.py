@@ -1213,7 +1213,7 @@ def main(argv: list[str] | None = None) -> int:
                            description="Write the MJCF (MuJoCo) model of the dVRK PSM without wrist, folded so that "
                                        "MuJoCo's dynamics equal the package's.")
     parser.add_argument("-o", "--output", help="MJCF file to write (atomically)")
-    parser.add_argument("--params", metavar="FILE", help="parameter file (TOML or JSON); default SPEC §11")
+    parser.add_argument("--params", metavar="FILE", help="parameter file (TOML or JSON); default: the identified set (docs/model.md §13)")
     parser.add_argument("--rigid", action="store_true",
                         help="leave out joint friction and rotor inertia (damping, frictionloss, armature, offsets)")
     parser.add_argument("--formulation", choices=FORMULATIONS, default="folded",

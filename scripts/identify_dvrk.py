@@ -1,4 +1,4 @@
-"""Identification results on a recording of a real dVRK Classic PSM (ref/dvrk-psm.md §4, README).
+"""Identification results on a recording of a real dVRK Classic PSM (README "Identify your own arm", docs/model.md §11).
 
 Usage::
 

@@ -1,4 +1,4 @@
-"""Write ``dvrk_model/data/default_links.json``: the representative body inertials of SPEC §11.
+"""Write ``dvrk_model/data/default_links.json``: the representative body inertials of docs/model.md §13.
 
 Rule (SPEC §11): each body is a uniform solid cylinder of radius 0.02 m spanning one
 segment in its DH frame, with the CAD mass of the corresponding body of WPI-AIM dvrk_env

@@ -30,8 +30,8 @@ ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = 20   # per arm in the tests; the CLI default is 100
 PERTURBATION = 1e-9   # a hundred times the loosest tolerance
 
-SPEC_ROWS = {"SPEC §4: RCM p4 + b cosγ z4 = 0", "SPEC §4: p5 = p4 + d5 z4", "SPEC §6: full DH T05 = polar DH T03",
-             "SPEC §5: home tip at RCM, z5 = -x0"}
+SPEC_ROWS = {"model §4: RCM p4 + b cosγ z4 = 0", "model §4: p5 = p4 + d5 z4", "model §6: full DH T05 = polar DH T03",
+             "model §5: home tip at RCM, z5 = -x0"}
 PIN_MIMIC_ROWS = {
     "pin mimic: tool_tip pose = PSM.fk", "pin mimic: rcm frame at base origin", "pin mimic: link frames = DH frames",
     "pin mimic: tool_tip Jacobian = PSM.jacobian", "pin mimic: rnea = PSM.rnea",
@@ -275,7 +275,7 @@ WRONG_URDFS = [
      ({"pin mimic: tool_tip pose = PSM.fk", "pin mimic: rcm frame at base origin", "yourdfpy: tool_tip pose = PSM.fk",
        "pin mimic: rnea = PSM.rnea"},
       {"pin tree: tool_tip pose at A_u u = PSM.fk", "pin tree: rnea = tree Newton-Euler",
-       "SPEC §6: full DH T05 = polar DH T03"})),
+       "model §6: full DH T05 = polar DH T03"})),
     # a 0.01 rad offset on pitch_end_joint moves its subtree in the mimic reading only: every mimic row but
     # the limits, yourdfpy (which applies the offset) and the two rows comparing the readings fail
     ("mimic offset", lambda: _edit(_u(), 'offset="0.0"', 'offset="0.01"', joint="pitch_end_joint"),
@@ -346,11 +346,11 @@ WRONG_MODELS = [
     ("mass_matrix", (PSM, "mass_matrix"), {"pin mimic: crba (WORLD) = PSM.mass_matrix"}),
     ("gravity", (PSM, "gravity"), {"pin mimic: gravity = PSM.gravity"}),
     ("coriolis", (PSM, "coriolis"), {"pin tree: A^T C A = PSM.coriolis"}),
-    ("polar_fk", (PSM, "polar_fk"), {"SPEC §6: full DH T05 = polar DH T03"}),
-    ("fk", (PSM, "fk"), {"SPEC §6: full DH T05 = polar DH T03", "SPEC §5: home tip at RCM, z5 = -x0",
+    ("polar_fk", (PSM, "polar_fk"), {"model §6: full DH T05 = polar DH T03"}),
+    ("fk", (PSM, "fk"), {"model §6: full DH T05 = polar DH T03", "model §5: home tip at RCM, z5 = -x0",
                          "pin mimic: tool_tip pose = PSM.fk", "pin tree: tool_tip pose at A_u u = PSM.fk",
                          "yourdfpy: tool_tip pose = PSM.fk"}),
-    ("frames", (PSM, "frames"), {"SPEC §4: RCM p4 + b cosγ z4 = 0", "SPEC §4: p5 = p4 + d5 z4",
+    ("frames", (PSM, "frames"), {"model §4: RCM p4 + b cosγ z4 = 0", "model §4: p5 = p4 + d5 z4",
                                  "pin mimic: tool_tip Jacobian = PSM.jacobian"}),
     # the forward-dynamics row feeds rnea + const to both sides, so only these two read rnea
     ("rnea", (PSM, "rnea"), {"pin mimic: rnea = PSM.rnea",

@@ -781,8 +781,25 @@ def _parse_only(monkeypatch):
     yield
 
 
-CLI_MODULES = ["dvrk_model.check", "dvrk_model.urdf", "dvrk_model.simulate", "dvrk_model.codegen",
-               "dvrk_model.symbolic", "dvrk_model.draw", "dvrk_model.robots", "dvrk_model.identify"]
+def _command_modules(*names: str) -> list[str]:
+    """The commands that exist in this tree (``estimate`` and the ``mujoco`` package arrive with other work)."""
+    import importlib.util
+
+    found = []
+    for name in names:
+        try:
+            if importlib.util.find_spec(name) is not None and hasattr(importlib.import_module(name), "main"):
+                found.append(name)
+        except ImportError:      # an optional dependency of the command is missing: its own test says so
+            pass
+    return found
+
+
+CLI_MODULES = _command_modules("dvrk_model.check", "dvrk_model.urdf", "dvrk_model.simulate", "dvrk_model.codegen",
+                               "dvrk_model.symbolic", "dvrk_model.draw", "dvrk_model.robots", "dvrk_model.identify",
+                               "dvrk_model.mjcf", "dvrk_model.estimate")
+FUZZ_EXAMPLES = 25          # per command in the default run; the slow run draws SLOW_FUZZ_EXAMPLES
+SLOW_FUZZ_EXAMPLES = 400
 
 
 def _parse(module: str, argv: list[str]):
@@ -975,7 +992,8 @@ _WORDS = st.one_of(st.sampled_from(["-1e-3", "1e999", "-inf", "nan", "0", "-0", 
 # an argument vector each command accepts (the guard: main must stop in OneLineParser.parse_args)
 VALID_ARGV = {"dvrk_model.check": [], "dvrk_model.urdf": ["-o", "x.urdf"], "dvrk_model.simulate": [],
               "dvrk_model.codegen": [], "dvrk_model.symbolic": [], "dvrk_model.draw": ["-o", "x.png"],
-              "dvrk_model.robots": [], "dvrk_model.identify": ["excite", "-o", "x.csv"]}
+              "dvrk_model.robots": [], "dvrk_model.identify": ["excite", "-o", "x.csv"],
+              "dvrk_model.mjcf": ["-o", "x.xml"], "dvrk_model.estimate": ["--help"]}
 
 
 def _vocabulary(module: str, monkeypatch) -> list[str]:
@@ -1001,12 +1019,12 @@ def _vocabulary(module: str, monkeypatch) -> list[str]:
     return sorted(words)
 
 
-@pytest.mark.parametrize("module", CLI_MODULES)
-def test_random_argument_vectors_exit_0_or_2_in_one_line(module, monkeypatch, tmp_path):
+def _fuzz_argument_vectors(module, monkeypatch, tmp_path, examples: int) -> None:
     monkeypatch.chdir(tmp_path)
     options = st.sampled_from(_vocabulary(module, monkeypatch))
 
-    @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+    @settings(max_examples=examples, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture],
+              database=None)
     @given(argv=st.lists(st.one_of(options, _WORDS), max_size=8))
     def check(argv):
         with _parse_only(monkeypatch):
@@ -1019,6 +1037,20 @@ def test_random_argument_vectors_exit_0_or_2_in_one_line(module, monkeypatch, tm
 
     check()
     assert list(tmp_path.iterdir()) == [], "parsing arguments wrote a file"
+
+
+@pytest.mark.parametrize("module", CLI_MODULES)
+def test_random_argument_vectors_exit_0_or_2_in_one_line(module, monkeypatch, tmp_path):
+    """Every command's parser (subcommands, ``--arm`` and every option included: the vocabulary is read
+    from the parsers) on random argument vectors: exit 0 or 2 in one line, never a traceback or a file."""
+    _fuzz_argument_vectors(module, monkeypatch, tmp_path, FUZZ_EXAMPLES)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("module", CLI_MODULES)
+def test_many_random_argument_vectors_exit_0_or_2_in_one_line(module, monkeypatch, tmp_path):
+    """The big run of the fuzz test above (slow marker)."""
+    _fuzz_argument_vectors(module, monkeypatch, tmp_path, SLOW_FUZZ_EXAMPLES)
 
 
 # ==== integration: the call sites the lead adds in the other modules (remove each mark once it passes) ====
