@@ -545,15 +545,36 @@ def _time_limit(seconds: float | None) -> Iterator[bool]:
         yield False
         return
 
+    active = [True]
+
     def _raise(signum: int, frame: Any) -> None:
+        if not active[0]:
+            return
+        if _in_finalizer(frame):      # raised there it would be "ignored" (unraisable): retry in 5 ms
+            signal.setitimer(signal.ITIMER_REAL, 0.005)
+            return
         raise _Timeout
     old = signal.signal(signal.SIGALRM, _raise)
     signal.setitimer(signal.ITIMER_REAL, seconds)
     try:
         yield True
     finally:
+        active[0] = False
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, old)
+
+
+def _in_finalizer(frame: Any) -> bool:
+    """Whether ``frame`` runs inside a ``__del__`` or a weakref callback (run by the garbage collector),
+    where an exception is printed as "Exception ignored" instead of propagating."""
+    depth = 0
+    while frame is not None and depth < 200:
+        code = frame.f_code
+        if code.co_name == "__del__" or code.co_filename.endswith(("weakref.py", "_weakrefset.py")):
+            return True
+        frame = frame.f_back
+        depth += 1
+    return False
 
 
 def _bounded(fn: Callable[[sp.Expr], sp.Expr], expr: sp.Expr, seconds: float | None) -> tuple[sp.Expr, bool]:

@@ -730,3 +730,66 @@ def test_degenerate_urdf_fails_rows_not_the_program(tmp_path, capsys, pattern, r
     assert C.main(["--urdf", str(bad), "--samples", "3", "--quiet"]) == 1
     out, err = capsys.readouterr()
     assert "FAIL" in out and err == ""
+
+
+# ---- issue 23: the header names the backend that ran, and a source tree that shadows an installed build ----
+def test_header_names_the_backend_that_ran(capsys):
+    from dvrk_model import PSM
+
+    assert C.main(["--samples", "1", "--quiet"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1].startswith(f"backend: {PSM().backend} (")
+    assert C.main(["--samples", "1", "--quiet", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["backend"].startswith(PSM().backend)
+
+
+def _fake_distribution(monkeypatch, site: Path, files: list[str]):
+    from importlib import metadata
+
+    class Dist:
+        def __init__(self):
+            self.files = [Path(f) for f in files]
+
+        def locate_file(self, f):
+            return site / f
+
+    def distribution(name):
+        if name != "dvrk-model":
+            raise metadata.PackageNotFoundError(name)
+        return Dist()
+
+    monkeypatch.setattr(metadata, "distribution", distribution)
+
+
+def test_a_source_tree_shadowing_an_installed_build_is_named(tmp_path, monkeypatch):
+    """Issue 23: ``pip install . && python -m dvrk_model.check`` from the repository root imported
+    ./dvrk_model (no extension) instead of the installed, compiled copy, and only said "not built"."""
+    from dvrk_model import _report
+
+    source, site = tmp_path / "src" / "dvrk_model", tmp_path / "site"
+    (source / "generated").mkdir(parents=True)
+    so = "dvrk_model/generated/_psm_dynamics.cpython-311-x86_64-linux-gnu.so"
+    (site / so).parent.mkdir(parents=True)
+    (site / so).write_bytes(b"")
+    _fake_distribution(monkeypatch, site, ["dvrk_model/__init__.py", so])
+    assert _report.shadowed_build(str(source)) == str(site / "dvrk_model")
+    # no shadowing: the imported tree has its own extension, or the installed one has none, or it is the same tree
+    (source / "generated" / "_psm_dynamics.so").write_bytes(b"")
+    assert _report.shadowed_build(str(source)) == ""
+    (source / "generated" / "_psm_dynamics.so").unlink()
+    _fake_distribution(monkeypatch, site, ["dvrk_model/__init__.py"])
+    assert _report.shadowed_build(str(source)) == ""
+    _fake_distribution(monkeypatch, source.parent, [so])
+    assert _report.shadowed_build(str(source)) == ""
+
+
+def test_backend_line_says_exactly_that_the_source_tree_shadows_the_build(tmp_path, monkeypatch):
+    from dvrk_model import _report
+
+    monkeypatch.setenv("DVRK_MODEL_NO_EXTENSION", "1")          # the dynamics run on the numpy path here
+    monkeypatch.setattr(_report, "shadowed_build", lambda package_dir=None: "/site/dvrk_model")
+    line = _report.backend_line()
+    assert line.startswith("backend: generated (numpy path of the generated code; the source tree ")
+    assert "shadows the installed build at /site/dvrk_model, which has the compiled extension" in line
+    monkeypatch.setattr(_report, "shadowed_build", lambda package_dir=None: "")
+    assert _report.backend_line().endswith("(DVRK_MODEL_NO_EXTENSION is set))")
