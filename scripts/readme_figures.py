@@ -1,6 +1,7 @@
 """Measure the figures the README states and print (or write) its figures table.
 
-    python scripts/readme_figures.py                 # measure everything (several minutes: runs the tests)
+    python scripts/readme_figures.py                 # measure everything but the slow run (runs the default tests)
+    python scripts/readme_figures.py --slow-run      # and time `python -m pytest -m slow` too (long)
     python scripts/readme_figures.py --skip-tests    # rows and command timings only (~1 min)
     python scripts/readme_figures.py --rows-only     # the deterministic rows; timings kept from README
     python scripts/readme_figures.py ... --write     # replace the table in README.md (atomically)
@@ -51,7 +52,8 @@ ROWS = [
     ("rows notes", "check rows, `--bodies notes`, without MuJoCo", "notes", False),
 ]
 TESTS = [("tests default", "`python -m pytest` (the default run, slow tests deselected)"),
-         ("tests slow", "`python -m pytest -m slow` (tests under the slow marker)")]
+         ("tests slow count", "tests under the `slow` marker (`python -m pytest -m slow`)"),
+         ("tests slow", "`python -m pytest -m slow` (the slow run)")]
 
 
 def check_rows(bodies: str, with_mujoco: bool, samples: int = 2) -> int:
@@ -89,23 +91,41 @@ def _seconds(argv: list[str], repeat: int) -> float:
     return statistics.median(times)
 
 
-def _pytest(args: list[str]) -> tuple[float, str]:
+def _pytest(args: list[str], log: Path | None = None) -> tuple[float, float, str]:
+    """(wall seconds, CPU seconds of the run, pytest's summary line); the output goes to ``log``."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), os.times()
     r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *args], cwd=ROOT, env=env,
                        capture_output=True, text=True, check=False)
-    last = next((ln for ln in reversed(r.stdout.splitlines()) if re.search(r"\d+ (passed|failed)", ln)), "")
-    return time.perf_counter() - t0, last.strip("= ")
+    wall, c1 = time.perf_counter() - t0, os.times()
+    cpu = (c1.children_user - c0.children_user) + (c1.children_system - c0.children_system)
+    if log is not None:
+        log.write_text(r.stdout + r.stderr, encoding="utf-8")
+    last = next((ln for ln in reversed(r.stdout.splitlines()) if re.search(r"\d+ (passed|failed|deselected)", ln)), "")
+    return wall, cpu, last.strip("= ")
 
 
-def measured(repeat: int, tests: bool) -> dict[str, str]:
+def _load() -> str:
+    try:
+        return f"load average {os.getloadavg()[0]:.1f}"
+    except OSError:
+        return "load unknown"
+
+
+def measured(repeat: int, tests: bool, slow_run: bool, log: Path | None) -> dict[str, str]:
     cores = os.cpu_count() or 1
     out = {key: f"{_seconds(argv, repeat):.0f} s" for key, _, argv in TIMED}
     if tests:
-        t, summary = _pytest([])
-        out["tests default"] = f"{t / 60:.1f} min on {cores} cores ({summary})"
-        t, summary = _pytest(["-m", "slow"])
-        out["tests slow"] = f"{t / 60:.1f} min on {cores} cores ({summary})"
+        load = _load()
+        wall, cpu, summary = _pytest(["--durations=40"], log)
+        out["tests default"] = (f"{wall / 60:.1f} min wall, {cpu / 60:.1f} min CPU, {cores} cores, {load} "
+                                f"({summary})")
+        _, _, summary = _pytest(["--collect-only", "-m", "slow"])
+        found = re.match(r"(\d+)", summary)
+        out["tests slow count"] = found.group(1) if found else summary
+        if slow_run:
+            wall, cpu, summary = _pytest(["-m", "slow"])
+            out["tests slow"] = f"{wall / 60:.1f} min wall, {cpu / 60:.1f} min CPU ({summary})"
     return out
 
 
@@ -151,6 +171,8 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python scripts/readme_figures.py", description=__doc__.split("\n\n")[0])
     p.add_argument("--rows-only", action="store_true", help="only the deterministic rows; keep README's timings")
     p.add_argument("--skip-tests", action="store_true", help="do not run the test suite (keep README's test figures)")
+    p.add_argument("--slow-run", action="store_true", help="also time `python -m pytest -m slow` (long)")
+    p.add_argument("--log", type=Path, help="write the default test run's output (with --durations=40) here")
     p.add_argument("--repeat", type=int, default=1, help="runs per timed command (median; default 1)")
     p.add_argument("--write", action="store_true", help="write the table into README.md")
     args = p.parse_args(argv)
@@ -159,7 +181,7 @@ def main(argv: list[str] | None = None) -> int:
     values = readme_values()
     values.update(deterministic_rows())
     if not args.rows_only:
-        values.update(measured(args.repeat, tests=not args.skip_tests))
+        values.update(measured(args.repeat, tests=not args.skip_tests, slow_run=args.slow_run, log=args.log))
     new = table(values)
     print(new)
     if args.write:
