@@ -30,8 +30,8 @@ ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = 20   # per arm in the tests; the CLI default is 100
 PERTURBATION = 1e-9   # a hundred times the loosest tolerance
 
-SPEC_ROWS = {"SPEC §4: RCM p4 + b cosγ z4 = 0", "SPEC §4: p5 = p4 + d5 z4", "SPEC §6: full DH T05 = polar DH T03",
-             "SPEC §5: home tip at RCM, z5 = -x0"}
+SPEC_ROWS = {"model §4: RCM p4 + b cosγ z4 = 0", "model §4: p5 = p4 + d5 z4", "model §6: full DH T05 = polar DH T03",
+             "model §5: home tip at RCM, z5 = -x0"}
 PIN_MIMIC_ROWS = {
     "pin mimic: tool_tip pose = PSM.fk", "pin mimic: rcm frame at base origin", "pin mimic: link frames = DH frames",
     "pin mimic: tool_tip Jacobian = PSM.jacobian", "pin mimic: rnea = PSM.rnea",
@@ -275,7 +275,7 @@ WRONG_URDFS = [
      ({"pin mimic: tool_tip pose = PSM.fk", "pin mimic: rcm frame at base origin", "yourdfpy: tool_tip pose = PSM.fk",
        "pin mimic: rnea = PSM.rnea"},
       {"pin tree: tool_tip pose at A_u u = PSM.fk", "pin tree: rnea = tree Newton-Euler",
-       "SPEC §6: full DH T05 = polar DH T03"})),
+       "model §6: full DH T05 = polar DH T03"})),
     # a 0.01 rad offset on pitch_end_joint moves its subtree in the mimic reading only: every mimic row but
     # the limits, yourdfpy (which applies the offset) and the two rows comparing the readings fail
     ("mimic offset", lambda: _edit(_u(), 'offset="0.0"', 'offset="0.01"', joint="pitch_end_joint"),
@@ -346,11 +346,11 @@ WRONG_MODELS = [
     ("mass_matrix", (PSM, "mass_matrix"), {"pin mimic: crba (WORLD) = PSM.mass_matrix"}),
     ("gravity", (PSM, "gravity"), {"pin mimic: gravity = PSM.gravity"}),
     ("coriolis", (PSM, "coriolis"), {"pin tree: A^T C A = PSM.coriolis"}),
-    ("polar_fk", (PSM, "polar_fk"), {"SPEC §6: full DH T05 = polar DH T03"}),
-    ("fk", (PSM, "fk"), {"SPEC §6: full DH T05 = polar DH T03", "SPEC §5: home tip at RCM, z5 = -x0",
+    ("polar_fk", (PSM, "polar_fk"), {"model §6: full DH T05 = polar DH T03"}),
+    ("fk", (PSM, "fk"), {"model §6: full DH T05 = polar DH T03", "model §5: home tip at RCM, z5 = -x0",
                          "pin mimic: tool_tip pose = PSM.fk", "pin tree: tool_tip pose at A_u u = PSM.fk",
                          "yourdfpy: tool_tip pose = PSM.fk"}),
-    ("frames", (PSM, "frames"), {"SPEC §4: RCM p4 + b cosγ z4 = 0", "SPEC §4: p5 = p4 + d5 z4",
+    ("frames", (PSM, "frames"), {"model §4: RCM p4 + b cosγ z4 = 0", "model §4: p5 = p4 + d5 z4",
                                  "pin mimic: tool_tip Jacobian = PSM.jacobian"}),
     # the forward-dynamics row feeds rnea + const to both sides, so only these two read rnea
     ("rnea", (PSM, "rnea"), {"pin mimic: rnea = PSM.rnea",
@@ -730,3 +730,66 @@ def test_degenerate_urdf_fails_rows_not_the_program(tmp_path, capsys, pattern, r
     assert C.main(["--urdf", str(bad), "--samples", "3", "--quiet"]) == 1
     out, err = capsys.readouterr()
     assert "FAIL" in out and err == ""
+
+
+# ---- issue 23: the header names the backend that ran, and a source tree that shadows an installed build ----
+def test_header_names_the_backend_that_ran(capsys):
+    from dvrk_model import PSM
+
+    assert C.main(["--samples", "1", "--quiet"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1].startswith(f"backend: {PSM().backend} (")
+    assert C.main(["--samples", "1", "--quiet", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["backend"].startswith(PSM().backend)
+
+
+def _fake_distribution(monkeypatch, site: Path, files: list[str]):
+    from importlib import metadata
+
+    class Dist:
+        def __init__(self):
+            self.files = [Path(f) for f in files]
+
+        def locate_file(self, f):
+            return site / f
+
+    def distribution(name):
+        if name != "dvrk-model":
+            raise metadata.PackageNotFoundError(name)
+        return Dist()
+
+    monkeypatch.setattr(metadata, "distribution", distribution)
+
+
+def test_a_source_tree_shadowing_an_installed_build_is_named(tmp_path, monkeypatch):
+    """Issue 23: ``pip install . && python -m dvrk_model.check`` from the repository root imported
+    ./dvrk_model (no extension) instead of the installed, compiled copy, and only said "not built"."""
+    from dvrk_model import _report
+
+    source, site = tmp_path / "src" / "dvrk_model", tmp_path / "site"
+    (source / "generated").mkdir(parents=True)
+    so = "dvrk_model/generated/_psm_dynamics.cpython-311-x86_64-linux-gnu.so"
+    (site / so).parent.mkdir(parents=True)
+    (site / so).write_bytes(b"")
+    _fake_distribution(monkeypatch, site, ["dvrk_model/__init__.py", so])
+    assert _report.shadowed_build(str(source)) == str(site / "dvrk_model")
+    # no shadowing: the imported tree has its own extension, or the installed one has none, or it is the same tree
+    (source / "generated" / "_psm_dynamics.so").write_bytes(b"")
+    assert _report.shadowed_build(str(source)) == ""
+    (source / "generated" / "_psm_dynamics.so").unlink()
+    _fake_distribution(monkeypatch, site, ["dvrk_model/__init__.py"])
+    assert _report.shadowed_build(str(source)) == ""
+    _fake_distribution(monkeypatch, source.parent, [so])
+    assert _report.shadowed_build(str(source)) == ""
+
+
+def test_backend_line_says_exactly_that_the_source_tree_shadows_the_build(tmp_path, monkeypatch):
+    from dvrk_model import _report
+
+    monkeypatch.setenv("DVRK_MODEL_NO_EXTENSION", "1")          # the dynamics run on the numpy path here
+    monkeypatch.setattr(_report, "shadowed_build", lambda package_dir=None: "/site/dvrk_model")
+    line = _report.backend_line()
+    assert line.startswith("backend: generated (numpy path of the generated code; the source tree ")
+    assert "shadows the installed build at /site/dvrk_model, which has the compiled extension" in line
+    monkeypatch.setattr(_report, "shadowed_build", lambda package_dir=None: "")
+    assert _report.backend_line().endswith("(DVRK_MODEL_NO_EXTENSION is set))")
