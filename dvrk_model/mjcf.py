@@ -99,8 +99,10 @@ Friction and rotor inertia
 --------------------------
 Per actuated joint: ``armature`` = the rotor inertia (added to the diagonal of M, exact),
 ``damping`` = the viscous coefficient (MuJoCo's passive ``−b q̇``, exact), ``frictionloss``
-= the Coulomb coefficient f_c, and a ``<general>`` actuator ``<joint>_friction_offset`` with
-zero gain and constant bias ``−S f_o`` for a non-zero offset f_o (its ``ctrl`` does nothing).
+= the Coulomb coefficient f_c, and for a non-zero offset f_o the joint's motor is a ``<general>``
+actuator with gain 1 and constant bias ``−S f_o`` (force = ``ctrl − S f_o``; ``ctrl`` is still the
+motor's effort, limited to the effort limits; no force range, the bias is a load, not the motor).
+So ``nu = 3`` always and ``d.ctrl[:] = dvrk.efforts_to_dvrk(τ̄)`` drives it.
 Units are unchanged by the sign map. ``--rigid`` leaves all of them out.
 
 MuJoCo's dry friction is a constraint, not the model's force ``f_c sign(q̇)``: each step its
@@ -737,13 +739,13 @@ def mjcf_string(arm: PSM | None = None, *, rigid: bool = False, formulation: str
     acts = ET.SubElement(root, "actuator")
     for j in range(N_ACTUATED):
         e = arm.limits.effort[j]
-        ET.SubElement(acts, "motor", name=ACTUATED[j], joint=ACTUATED[j], gear="1", ctrllimited="true",
-                      ctrlrange=_vec([-e, e]), forcelimited="true", forcerange=_vec([-e, e]))
-    if not rigid:
-        for j in range(N_ACTUATED):
-            if act.offset[j] != 0:
-                ET.SubElement(acts, "general", name=f"{ACTUATED[j]}_friction_offset", joint=ACTUATED[j],
-                              gainprm="0.0", biastype="affine", biasprm=_vec([-S[j] * act.offset[j], 0.0, 0.0]))
+        if rigid or act.offset[j] == 0:
+            ET.SubElement(acts, "motor", name=ACTUATED[j], joint=ACTUATED[j], gear="1", ctrllimited="true",
+                          ctrlrange=_vec([-e, e]), forcelimited="true", forcerange=_vec([-e, e]))
+        else:   # the motor and the joint's constant offset load: force = ctrl − S f_o (ctrl = the motor's effort)
+            ET.SubElement(acts, "general", name=ACTUATED[j], joint=ACTUATED[j], gear="1", ctrllimited="true",
+                          ctrlrange=_vec([-e, e]), gainprm="1.0", biastype="affine",
+                          biasprm=_vec([-S[j] * act.offset[j], 0.0, 0.0]))
     ET.indent(root, space="  ")
     return '<?xml version="1.0" encoding="utf-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
@@ -999,13 +1001,16 @@ def _model_rows(label: str, ma: MujocoArm, arm: PSM, states: Any, *, actuators: 
             e = math.inf
         else:
             eff = arm.limits.effort
+            lim_f = np.asarray(m.actuator_forcelimited[aid], dtype=bool)
+            off = np.asarray(m.actuator_biasprm[aid, 0]) != 0
             e = max(np.abs(m.actuator_ctrlrange[aid] - np.c_[-eff, eff]).max(),
-                    np.abs(m.actuator_forcerange[aid] - np.c_[-eff, eff]).max(),
-                    np.abs(m.actuator_gear[aid, 0] - 1.0).max(),
+                    np.abs(m.actuator_forcerange[aid] - np.c_[-eff, eff])[lim_f].max(initial=0.0),
+                    np.abs(m.actuator_gear[aid, 0] - 1.0).max(), np.abs(m.actuator_gainprm[aid, 0] - 1.0).max(),
                     np.abs(m.actuator_gear[aid, 1:]).max(), 0.0 if all(m.actuator_ctrllimited[aid]) else math.inf,
-                    0.0 if all(m.actuator_forcelimited[aid]) else math.inf,
+                    0.0 if all(lim_f | off) else math.inf, 0.0 if m.nu == N_ACTUATED else math.inf,
                     0.0 if all(m.actuator_trnid[aid, 0] == jnt) else math.inf)
-        rows.append(CheckRow(f"{label}: motors (gear 1, ctrl/force range = effort limits)", float(e), TOL_LIMITS))
+        rows.append(CheckRow(f"{label}: motors (gear 1, ctrl/force range = effort limits)", float(e), TOL_LIMITS,
+                             "3 actuators; a joint's offset is its motor's bias"))
     return rows
 
 

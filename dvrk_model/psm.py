@@ -538,3 +538,39 @@ class PSM:
     def dissipated_power(self, qbar_d: Any) -> np.ndarray:
         """Power [W] (...,) that joint friction takes out of the arm at ``qbar_d`` (≥ 0)."""
         return self.actuation.dissipation(self._qbar(qbar_d, "qbar_d"))
+
+    # ---- compensation (holding torque, feed-forward) --------------------------------------------
+    def holding_forces(self, qbar: Any) -> np.ndarray:
+        """What the motors supply to hold the arm still at ``qbar`` (..., 3) [N·m, N·m, N]:
+        ``actuator_forces(q̄, 0, 0) = ḡ(q̄) + f_o`` — gravity, the joint offsets (the identified yaw
+        offset is ≈ 0.95 N·m, as large as the yaw gravity torque) and every other static term of the
+        friction model. :meth:`gravity` alone does not hold the identified arm."""
+        q = self._qbar(qbar)
+        zero = np.zeros(q.shape)
+        return self.actuator_forces(q, zero, zero)
+
+    def feedforward(self, qbar: Any, qbar_d: Any, qbar_dd: Any, *, velocity_scale: Any = None) -> np.ndarray:
+        """Feed-forward efforts (..., 3) [N·m, N·m, N] of a commanded trajectory: :meth:`actuator_forces`
+        with the Coulomb step ``f_c sign(q̄̇)`` replaced by the smooth ``f_c tanh(q̄̇ / v_s)``.
+
+        ``velocity_scale`` ``v_s`` (3,) [rad/s, rad/s, m/s], > 0: default :data:`VELOCITY_SCALE`
+        (0.02 rad/s, 0.02 rad/s, 0.002 m/s); at ``|q̄̇| = 2 v_s`` the term is 96 % of ``f_c``.
+        """
+        s = self._states(qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
+        vs = smooth_velocity_scale(velocity_scale)
+        qd = s["qbar_d"]
+        fc = self.actuation.coulomb
+        return self.actuator_forces(*s.values()) + fc * (np.tanh(qd / vs) - np.sign(qd))
+
+
+#: Default velocity scale v_s of the smooth Coulomb term ``f_c tanh(q̄̇ / v_s)`` (rad/s, rad/s, m/s).
+VELOCITY_SCALE = (0.02, 0.02, 0.002)
+
+
+def smooth_velocity_scale(velocity_scale: Any = None) -> np.ndarray:
+    """``velocity_scale`` (3,) checked (> 0, finite; rad/s, rad/s, m/s), or :data:`VELOCITY_SCALE`."""
+    vs = as_float_array("velocity_scale", VELOCITY_SCALE if velocity_scale is None else velocity_scale,
+                        (N_ACTUATED,))
+    if np.any(vs <= 0):
+        raise ValueError(f"velocity_scale must be > 0 per joint (rad/s, rad/s, m/s); got {vs.tolist()}")
+    return vs

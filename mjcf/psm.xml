@@ -32,7 +32,7 @@
             </body>
           </body>
           <site name="rcm" pos="0.0 0.0 0.1445416026052085" />
-          <body name="pitch_back" pos="-0.04009644767704998 0.0 0.0" quat="0.42798666708780264 -0.42798666708780264 0.5628742424334893 0.5628742424334893">
+          <body name="pitch_back" pos="-0.04009644767703998 0.0 0.0" quat="0.42798666708780264 -0.42798666708780264 0.5628742424334893 0.5628742424334893">
             <!-- pitch_back: moves like the pitch carrier up to a constant translation (0.0 0.0 -0.516) m in frame 0, drawn 0.0 0.0 0.516 m from where it is -->
             <inertial pos="-0.2338026845814548 -0.0020227698020888352 0.02974008416192992" mass="0.969079656019089" fullinertia="0.00042752125522451366 0.0004017438638880058 5.32159455423134e-05 -1.6863791911616785e-05 -5.214774718092542e-05 -0.00012201181525016048" />
           </body>
@@ -62,11 +62,8 @@
     </body>
   </worldbody>
   <actuator>
-    <motor name="yaw" joint="yaw" gear="1" ctrllimited="true" ctrlrange="-3.316101 3.316101" forcelimited="true" forcerange="-3.316101 3.316101" />
-    <motor name="pitch" joint="pitch" gear="1" ctrllimited="true" ctrlrange="-3.316101 3.316101" forcelimited="true" forcerange="-3.316101 3.316101" />
-    <motor name="insertion" joint="insertion" gear="1" ctrllimited="true" ctrlrange="-9.877926 9.877926" forcelimited="true" forcerange="-9.877926 9.877926" />
-    <general name="yaw_friction_offset" joint="yaw" gainprm="0.0" biastype="affine" biasprm="0.9519004083158648 0.0 0.0" />
-    <general name="pitch_friction_offset" joint="pitch" gainprm="0.0" biastype="affine" biasprm="-0.0481410380111498 0.0 0.0" />
-    <general name="insertion_friction_offset" joint="insertion" gainprm="0.0" biastype="affine" biasprm="0.0029954789553990513 0.0 0.0" />
+    <general name="yaw" joint="yaw" gear="1" ctrllimited="true" ctrlrange="-3.316101 3.316101" gainprm="1.0" biastype="affine" biasprm="0.9519004083158648 0.0 0.0" />
+    <general name="pitch" joint="pitch" gear="1" ctrllimited="true" ctrlrange="-3.316101 3.316101" gainprm="1.0" biastype="affine" biasprm="-0.0481410380111498 0.0 0.0" />
+    <general name="insertion" joint="insertion" gear="1" ctrllimited="true" ctrlrange="-9.877926 9.877926" gainprm="1.0" biastype="affine" biasprm="0.0029954789553990513 0.0 0.0" />
   </actuator>
 </mujoco>

@@ -127,8 +127,8 @@ def test_writer_is_deterministic_and_inertials_are_full_precision():
 def test_default_arm_folds_without_constraints(links):
     """Both parameter sets fold exactly: the identified one (the default) has its translating links'
     in-plane first moment constrained to zero (my = 0), the condition of the translating split.
-    The motors are the three actuators of the rigid export; the full export adds one zero-gain
-    bias actuator per non-zero friction offset (the identified arm has three)."""
+    Three actuators, the motors, in every export: a non-zero friction offset (the identified arm has
+    three) is its motor's constant bias, so ``d.ctrl[:] = efforts`` works."""
     arm = reference_psm(links=links)
     fd = M.fold(arm)
     kinds = {p.name: p.kind for p in fd.parts}
@@ -139,9 +139,10 @@ def test_default_arm_folds_without_constraints(links):
     offsets = [j for j, f in zip(("yaw", "pitch", "insertion"), arm.actuation.offset) if f != 0]
     assert len(offsets) == (3 if links == "identified" else 0)
     m, _ = _model(arm)
-    assert (m.nq, m.nv, m.nu, m.neq) == (3, 3, 3 + len(offsets), 0)     # no equality: nothing to drift
-    assert [m.actuator(i).name for i in range(m.nu)] == ["yaw", "pitch", "insertion"] + [
-        f"{j}_friction_offset" for j in offsets]
+    assert (m.nq, m.nv, m.nu, m.neq) == (3, 3, 3, 0)     # no equality: nothing to drift
+    assert [m.actuator(i).name for i in range(m.nu)] == ["yaw", "pitch", "insertion"]
+    assert [m.actuator(j).biasprm[0] != 0 for j in ("yaw", "pitch", "insertion")] == [
+        f != 0 for f in arm.actuation.offset]
     assert [m.joint(i).name for i in range(m.njnt)] == ["yaw", "pitch", "insertion"]
     assert m.body_gravcomp[m.body("insertion_stage").id] == M.REFLECTED_GRAVCOMP
     m_rigid, _ = _model(arm, rigid=True)
@@ -218,7 +219,7 @@ def test_armature_viscous_and_offset_are_exact_even_at_rest():
     for i in range(len(q)):
         jv = _set(m, d, q[i], qd[i], tau[i])
         assert _rel(SIGNS * d.qacc[jv], ref[i]) <= QACC_RTOL
-    assert m.nu == 6 and m.actuator("yaw_friction_offset").biasprm[0] == -SIGNS[0] * 0.02
+    assert m.nu == 3 and m.actuator("yaw").biasprm[0] == -SIGNS[0] * 0.02
     m_rigid, _ = _model(arm, rigid=True)
     assert m_rigid.nu == 3 and not m_rigid.dof_armature.any() and not m_rigid.dof_damping.any()
 
@@ -248,8 +249,9 @@ def test_dry_friction_equals_coulomb_only_away_from_zero_velocity():
 
 
 def test_motors_zero_control_is_zero_force_and_ctrl_is_the_effort():
-    """The default arm: zero control is zero motor force; the only actuator force left is the friction
-    offsets' constant bias, −f_o on q̄ (the model's f(q̄̇) contains +f_o, which the motors must supply)."""
+    """The default arm: three actuators; at zero control each motor's force is its joint's friction
+    offset, a constant bias −f_o on q̄ (the model's f(q̄̇) contains +f_o, which the motors must supply);
+    ``d.ctrl[:] = efforts`` applies the efforts on top (the README's snippet)."""
     arm = reference_psm()
     m, d = _model(arm)
     motors = [m.actuator(n).id for n in ("yaw", "pitch", "insertion")]
@@ -260,18 +262,19 @@ def test_motors_zero_control_is_zero_force_and_ctrl_is_the_effort():
     tau = rng.uniform(-1, 1, (10, 3))                                   # within the effort limits
     for i in range(len(q)):
         jv = _set(m, d, q[i], qd[i])
-        assert not d.actuator_force[motors].any()
+        assert m.nu == 3 and motors == [0, 1, 2]
+        assert_close(SIGNS * d.actuator_force[motors], -offset, atol=1e-15, what="motor force at zero control")
         assert_close(SIGNS * d.qfrc_actuator[jv], -offset, atol=1e-15, what="actuator force at zero control")
         a0 = d.qacc.copy()
         _set(m, d, q[i], qd[i], tau[i])
         a_applied = d.qacc.copy()
         d.qfrc_applied[:] = 0.0
-        d.ctrl[motors] = SIGNS * tau[i]
+        d.ctrl[:] = SIGNS * tau[i]
         mujoco.mj_forward(m, d)
         assert_close(d.qacc, a_applied, atol=1e-12, what="ctrl vs qfrc_applied")
         assert not np.allclose(a0, a_applied)
     assert_close(m.actuator_ctrlrange[motors, 1], arm.limits.effort, atol=0.0, what="ctrlrange")
-    assert_close(m.actuator_forcerange[motors, 1], arm.limits.effort, atol=0.0, what="forcerange")
+    assert not m.actuator_forcelimited[motors].any()          # the bias is a load on the joint, not the motor
     assert_close(m.jnt_range, [[-1.588, 1.588], [-0.925025, 0.925025], [0.0, 0.24]], atol=1e-12, what="ranges")
     assert_close(m.qpos0, [0.0, 0.0, INSERTION_SHIFT], atol=1e-15, what="qpos0 = home")
 
@@ -511,7 +514,7 @@ def test_tampered_mjcf_fails_the_named_row(formulation, tag, name, attr, value, 
     ("joint", "insertion", "armature", "0.5", {"qacc", "mj_fullM"}),
     ("joint", "pitch", "damping", "0.3", {"qacc"}),
     ("joint", "yaw", "frictionloss", "0.1", {"qacc"}),
-    ("general", "yaw_friction_offset", "biasprm", "-0.9 0.0 0.0", {"qacc"}),
+    ("general", "yaw", "biasprm", "-0.9 0.0 0.0", {"qacc"}),
 ])
 def test_tampered_friction_fails_the_named_row(tag, name, attr, value, failing):
     """The full export of the default arm (identified friction, offsets, rotor inertia) against it."""
