@@ -67,7 +67,7 @@ SETTLING_CONSTANTS = 5.0
 MAX_GAIN_DT = 1.0
 #: Default contact-detector quantile of |r_j| on free motion, and the margin it is multiplied by.
 CONTACT_QUANTILE = 0.999
-CONTACT_MARGIN = 1.25
+CONTACT_MARGIN = 1.0
 #: Output CSV header.
 HEADER = "t,fx,fy,fz,r_yaw,r_pitch,r_insertion,contact"
 
@@ -299,10 +299,11 @@ class ContactDetector:
             return np.any(np.abs(r) > np.asarray(self.thresholds), axis=-1)
 
 
-#: Thresholds of the default detector at K = 20 rad/s (N·m, N·m, N): CONTACT_MARGIN × the 99.9th
-#: percentile of |r_j| on free motion of a real dVRK Classic PSM (the WPI recording, the package's
-#: identified parameters; tests/test_estimate.py recomputes them when the recording is there).
-DEFAULT_THRESHOLDS = (0.2, 0.35, 1.0)
+#: Thresholds of the default detector at K = 20 rad/s (N·m, N·m, N): the 99.9th percentile of |r_j|
+#: on free motion of a real dVRK Classic PSM (the WPI recording one_results.csv, samples 200…N−200,
+#: the package's identified parameters; tests/test_estimate.py recomputes them when the recording is
+#: there). For another arm, gain or parameter set, derive them (``--free REC``).
+DEFAULT_THRESHOLDS = (0.143, 0.267, 0.322)
 
 
 @dataclass(frozen=True, eq=False)
