@@ -19,8 +19,9 @@ so that velocity noise around zero does not switch ``±f_c``.
 
 The external efforts map to a tool-tip force ``F`` (applied to the tip, in frame 0) through the tip
 Jacobian: ``τ_ext = J_vᵀ F`` with ``J_v`` the linear rows of :meth:`~dvrk_model.psm.PSM.jacobian`
-(3 × 3). Its smallest singular value is the lever arm of the yaw and pitch torques: ``≈ q̄₃``, the
-insertion past the RCM; rows with ``σ_min(J_v) < MIN_LEVER`` (tip near the RCM) give no force (NaN,
+(3 × 3). Its smallest singular value is the lever arm of the yaw and pitch torques:
+``q̄₃ min(1, |cos q̄₂|)`` (q̄₃ the insertion past the RCM; pitch ±π/2 would align the shaft with the yaw
+axis, outside the limits); rows with ``σ_min(J_v) < MIN_LEVER`` (tip near the RCM) give no force (NaN,
 flagged) instead of an amplified one. :func:`tip_forces` returns ``F`` in the dVRK base frame
 (``X F``, :data:`dvrk_model.dvrk.X`) and in the tip frame (``R_0^5ᵀ F``).
 
@@ -58,8 +59,8 @@ __all__ = ["DEFAULT_GAIN", "MIN_LEVER", "MomentumObserver", "momentum_residual",
 
 #: Default observer gain K [rad/s] (bandwidth ≈ 3.2 Hz, time constant 50 ms).
 DEFAULT_GAIN = 20.0
-#: Smallest singular value of the tip's linear Jacobian [m] (≈ insertion past the RCM) below which no
-#: tip force is reported.
+#: Smallest singular value of the tip's linear Jacobian [m] (``q̄₃ min(1, |cos q̄₂|)``, ≈ the insertion past
+#: the RCM) below which no tip force is reported.
 MIN_LEVER = 0.01
 #: A recording must span this many observer time constants (5/K: 99.3 % settled).
 SETTLING_CONSTANTS = 5.0
@@ -150,7 +151,7 @@ def momentum_residual(arm: PSM, qbar: Any, qbar_d: Any, tau: Any, rate: float, g
     arm = _arm(arm)
     rate = _rate(rate)
     K = _gain(gain, rate)
-    vs = smooth_velocity_scale(velocity_scale)
+    vs = smooth_velocity_scale(velocity_scale, arm.arm.units)
     s = _check_samples(min_samples(rate, K), qbar=qbar, qbar_d=qbar_d, tau=tau)
     p, beta = _momentum_terms(arm, s["qbar"], s["qbar_d"], s["tau"], vs)
     dt = 1.0 / rate
@@ -180,7 +181,7 @@ class MomentumObserver:
         self.arm = _arm(arm)
         self.rate = _rate(rate)
         self.gain = _gain(gain, self.rate)
-        self.velocity_scale = smooth_velocity_scale(velocity_scale)
+        self.velocity_scale = smooth_velocity_scale(velocity_scale, self.arm.arm.units)
         self.reset()
 
     def reset(self) -> None:

@@ -556,20 +556,23 @@ class PSM:
         (0.02 rad/s, 0.02 rad/s, 0.002 m/s); at ``|q̄̇| = 2 v_s`` the term is 96 % of ``f_c``.
         """
         s = self._states(qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
-        vs = smooth_velocity_scale(velocity_scale)
+        vs = smooth_velocity_scale(velocity_scale, self.arm.units)
         qd = s["qbar_d"]
         fc = self.actuation.coulomb
         return self.actuator_forces(*s.values()) + fc * (np.tanh(qd / vs) - np.sign(qd))
 
 
-#: Default velocity scale v_s of the smooth Coulomb term ``f_c tanh(q̄̇ / v_s)`` (rad/s, rad/s, m/s).
+#: Default velocity scale v_s of the smooth Coulomb term ``f_c tanh(q̄̇ / v_s)`` by joint unit (rad/s, m/s).
+VELOCITY_SCALES = {"rad": 0.02, "m": 0.002}
+#: ... for the Classic PSM's yaw, pitch, insertion (rad/s, rad/s, m/s).
 VELOCITY_SCALE = (0.02, 0.02, 0.002)
 
 
-def smooth_velocity_scale(velocity_scale: Any = None) -> np.ndarray:
-    """``velocity_scale`` (3,) checked (> 0, finite; rad/s, rad/s, m/s), or :data:`VELOCITY_SCALE`."""
-    vs = as_float_array("velocity_scale", VELOCITY_SCALE if velocity_scale is None else velocity_scale,
-                        (N_ACTUATED,))
+def smooth_velocity_scale(velocity_scale: Any = None, units: Sequence[str] = ("rad", "rad", "m")) -> np.ndarray:
+    """``velocity_scale`` (one per actuated joint) checked (> 0, finite; rad/s or m/s), or the defaults
+    :data:`VELOCITY_SCALES` for the joints' ``units``."""
+    default = tuple(VELOCITY_SCALES[u] for u in units)
+    vs = as_float_array("velocity_scale", default if velocity_scale is None else velocity_scale, (len(units),))
     if np.any(vs <= 0):
         raise ValueError(f"velocity_scale must be > 0 per joint (rad/s, rad/s, m/s); got {vs.tolist()}")
     return vs

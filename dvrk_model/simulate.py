@@ -354,8 +354,10 @@ DEFAULT_KD = tuple(PD_GAINS[u][1] for u in UNITS)
 
 
 def _static_load(model: Dynamics, qbar: np.ndarray) -> np.ndarray:
-    """What the motors supply to hold ``qbar`` at rest: ``actuator_forces(q̄, 0, 0) = ḡ(q̄) + f_o``."""
-    return model.actuator_forces(qbar, _zeros(), _zeros())
+    """What the motors supply to hold ``qbar`` at rest: :meth:`PSM.holding_forces`, ``actuator_forces(q̄, 0, 0)
+    = ḡ(q̄) + f_o`` (the model's own definition when it has one)."""
+    hold = getattr(model, "holding_forces", None)
+    return hold(qbar) if hold is not None else model.actuator_forces(qbar, _zeros(), _zeros())
 
 
 class Controller:
@@ -384,8 +386,9 @@ class ZeroTorque(Controller):
 
 
 class GravityCompensation(Controller):
-    """``τ̄ = ḡ(q̄) + f_o`` of ``model`` (its static load, :meth:`PSM.actuator_forces` at rest):
-    with a perfect model the arm keeps its velocity-free pose."""
+    """``τ̄ = holding_forces(q̄) = ḡ(q̄) + f_o`` of ``model`` (:meth:`PSM.holding_forces`, the static load):
+    with a perfect model the arm keeps its velocity-free pose; ``ḡ`` alone does not (the identified
+    yaw offset f_o ≈ 0.95 N·m)."""
 
     name = "gravity"
 
