@@ -327,7 +327,7 @@ def arm_from_args(args: argparse.Namespace, *, backend: str = "auto", bodies: st
     arm_name = getattr(args, "arm", None)
     params = getattr(args, "params", None)
     tool, tool_length = getattr(args, "tool", None), getattr(args, "tool_length", None)
-    if params is not None and os.path.exists(params):
+    if params is not None and (os.path.exists(params) or os.sep in params or params.endswith((".toml", ".json"))):
         from .params import load_params
 
         model = load_params(params)
@@ -336,8 +336,6 @@ def arm_from_args(args: argparse.Namespace, *, backend: str = "auto", bodies: st
         if tool is not None or tool_length is not None:
             model = model._replace(tool=tool, tool_length=tool_length)
         return model if backend == "auto" else model.with_backend(backend)
-    if params is not None and not params.replace("-", "").replace("_", "").isalnum():
-        raise ValueError(f"--params: no such file {params!r}")
     kwargs: dict[str, Any] = {"backend": backend, "tool": tool, "tool_length": tool_length}
     if bodies is not None and arm_name is None:
         kwargs["bodies"] = bodies

@@ -623,7 +623,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.robot is not None:
             if args.urdf or args.params or args.bodies or args.mjcf or args.arm:
-                raise ValueError("--robot cannot be combined with --urdf, --params, --arm, --bodies or --mjcf")
+                raise ValueError("--robot cannot be combined with --urdf, --params, --bodies or --mjcf (or --arm)")
             rows = _robot_rows(args.robot, args.samples, args.seed)
             title = f"dvrk_model.check --robot {args.robot}: {args.samples} random states, seed {args.seed}"
             meta: dict[str, Any] = {"robot": args.robot}
