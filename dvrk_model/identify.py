@@ -68,6 +68,7 @@ import numpy as np
 
 from . import dvrk
 from ._io import atomic_open, atomic_write_text, read_text_limited
+from .arm import load_arm
 from .links import pseudo_inertia
 from .model import ACTUATED, EFFORT_UNITS, N_ACTUATED, UNITS
 from .newton_euler import N_BODY_PARAMETERS
@@ -347,7 +348,9 @@ class Processing:
     disables filtering. ``edge``: samples dropped at each end after filtering and differentiation.
     ``velocity``: ``"measured"`` (the q̇ columns) or ``"differentiated"`` (4-point central
     difference of the filtered q, then filtered); a recording without q̇ is always differentiated.
-    ``tool``: the dVRK tool whose length sets the insertion offset (:func:`dvrk_model.dvrk.joints_from_dvrk`).
+    ``tool``: the dVRK tool whose length sets the insertion offset (:func:`dvrk_model.dvrk.joints_from_dvrk`);
+    None: the arm's default instrument; ``tool_length`` [m] instead of a name. ``arm``: whose joint map
+    turns the recording's values into q̄ (an arm name, or the :class:`~dvrk_model.PSM` fitted).
     ``regressor_filter`` (parallel filtering): the regressor's columns, and the efforts a model
     predicts, are computed at every recorded sample and passed through the same filter as the
     measured efforts before the edge cut, so that the fitted equation ``filter(τ) = filter(Ȳ) π``
@@ -360,8 +363,10 @@ class Processing:
     cutoff: float | None = DEFAULT_CUTOFF
     edge: int = DEFAULT_EDGE
     velocity: str = "measured"
-    tool: str = dvrk.DEFAULT_TOOL
+    tool: str | None = None
     regressor_filter: bool = True
+    tool_length: float | None = None
+    arm: Any = "classic"
 
     def __post_init__(self) -> None:
         if isinstance(self.order, bool) or not isinstance(self.order, (int, np.integer)) or not 1 <= self.order <= 12:
@@ -373,7 +378,11 @@ class Processing:
                              f"side); got {self.edge!r}")
         if self.velocity not in ("measured", "differentiated"):
             raise ValueError(f"Processing.velocity must be 'measured' or 'differentiated'; got {self.velocity!r}")
-        dvrk.tool_length_of(self.tool)
+        if self.tool is None and self.tool_length is None:
+            model = getattr(self.arm, "arm", None)
+            object.__setattr__(self, "tool", getattr(self.arm, "tool", None) or (
+                model.default_instrument if model is not None else load_arm(self.arm).default_instrument))
+        dvrk.tool_length_of(self.tool, tool_length=self.tool_length, arm=self.arm)
 
     def describe(self) -> str:
         filt = ("no filter" if self.cutoff is None else
@@ -381,7 +390,8 @@ class Processing:
         par = ("; regressor and predicted efforts filtered like τ (parallel filtering)"
                if self.regressor_filter and self.cutoff is not None else "")
         return (f"{filt}; q̇ {self.velocity}; q̈ by the 4-point central difference of q̇, then the same filter"
-                f"{par}; {self.edge} samples dropped at each end; tool {self.tool}")
+                f"{par}; {self.edge} samples dropped at each end; tool "
+                f"{self.tool if self.tool_length is None else f'of {self.tool_length:g} m'}")
 
     def as_dict(self) -> dict[str, Any]:
         return {"order": int(self.order), "cutoff_hz": "none" if self.cutoff is None else self.cutoff,
@@ -527,8 +537,8 @@ def process(rec: Recording, options: Processing | None = None, *, check: bool = 
     qdd = f(central_difference(qd, rec.rate))
     tau = None if rec.tau is None else f(rec.tau)
     keep = np.arange(opt.edge, rec.n - opt.edge)
-    full = dvrk.joints_from_dvrk(q, qd, qdd, tool=opt.tool)
-    tau_bar = None if tau is None else dvrk.efforts_from_dvrk(tau[keep])
+    full = dvrk.joints_from_dvrk(q, qd, qdd, tool=opt.tool, tool_length=opt.tool_length, arm=opt.arm)
+    tau_bar = None if tau is None else dvrk.efforts_from_dvrk(tau[keep], arm=opt.arm)
     parallel = opt.regressor_filter and opt.cutoff is not None
     return Samples(full[0][keep], full[1][keep], full[2][keep], tau_bar, keep, rec.rate, rec.n,
                    noise_bandwidth(rec.rate, opt.order, opt.cutoff),
@@ -1173,13 +1183,13 @@ def optimise_excitation(arm: PSM, harmonics: int = DEFAULT_HARMONICS, base_frequ
 
 
 def write_excitation(path: str | Path, exc: Excitation, rate: float = WPI_RATE, periods: int = DEFAULT_PERIODS,
-                     tool: str = dvrk.DEFAULT_TOOL) -> Path:
+                     tool: str | None = None, *, tool_length: float | None = None, arm: Any = "classic") -> Path:
     """The excitation as a dVRK playback file: csv (the ``csv`` recording format), a ``#`` comment
     line, a header ``t,q_yaw,q_pitch,q_insertion,qd_yaw,qd_pitch,qd_insertion``, then one line per
     sample at ``rate`` [Hz] over ``periods`` periods, in the **dVRK's joint values** (``measured_js``:
     rad, rad, m; rad/s, rad/s, m/s; :func:`dvrk_model.dvrk.joints_to_dvrk`). It starts and ends at rest."""
     t, q, qd, _ = exc.sample(rate, periods)
-    qv, qdv, _ = dvrk.joints_to_dvrk(q, qd, tool=tool)
+    qv, qdv, _ = dvrk.joints_to_dvrk(q, qd, tool=tool, tool_length=tool_length, arm=arm)
     comment = (f"# dvrk_model.identify excite: {periods} periods of {exc.period:.6g} s at {rate:g} Hz, "
                f"{exc.a.shape[1]} harmonics of {exc.base_frequency:g} Hz; dVRK joint values (rad, rad, m) and "
                f"velocities; cond(W_b) {exc.cond:.4g} (random: median {np.median(exc.random_cond):.4g})")
@@ -1258,7 +1268,8 @@ def plot_fit(path: str | Path, samples: Samples, measured: np.ndarray, predicted
     return Path(path)
 
 
-def plot_excitation(path: str | Path, exc: Excitation, rate: float = WPI_RATE, tool: str = dvrk.DEFAULT_TOOL) -> Path:
+def plot_excitation(path: str | Path, exc: Excitation, rate: float = WPI_RATE, tool: str | None = None, *,
+                    tool_length: float | None = None, arm: Any = "classic") -> Path:
     """PNG: one period of the excitation in dVRK joint values (positions, velocities) with the limits."""
     import matplotlib
 
@@ -1266,8 +1277,9 @@ def plot_excitation(path: str | Path, exc: Excitation, rate: float = WPI_RATE, t
     import matplotlib.pyplot as plt
 
     t, q, qd, _ = exc.sample(rate, 1)
-    qv, qdv, _ = dvrk.joints_to_dvrk(q, qd, tool=tool)
-    lo, hi = dvrk.joints_to_dvrk(exc.limits.lower, tool=tool)[0], dvrk.joints_to_dvrk(exc.limits.upper, tool=tool)[0]
+    kw = dict(tool=tool, tool_length=tool_length, arm=arm)
+    qv, qdv, _ = dvrk.joints_to_dvrk(q, qd, **kw)
+    lo, hi = dvrk.joints_to_dvrk(exc.limits.lower, **kw)[0], dvrk.joints_to_dvrk(exc.limits.upper, **kw)[0]
     fig, axes = plt.subplots(2, N_ACTUATED, figsize=(12, 5.5), sharex=True)
     for j in range(N_ACTUATED):
         ax = axes[0, j]
@@ -1347,11 +1359,18 @@ def _add_data(p: argparse.ArgumentParser) -> None:
                    help=f"samples dropped at each end after filtering (default {DEFAULT_EDGE})")
     p.add_argument("--velocity", choices=("measured", "differentiated"), default="measured",
                    help="q̇ from the velocity columns or by differentiating q (default measured)")
-    p.add_argument("--tool", default=dvrk.DEFAULT_TOOL, help=f"dVRK tool (insertion offset; default {dvrk.DEFAULT_TOOL})")
+    _add_arm(p)
     p.add_argument("--no-regressor-filter", dest="regressor_filter", action="store_false",
                    help="WPI-AIM's processing: the regressor (and predicted efforts) of the filtered states, not "
                         "filtered themselves (default: filtered like the efforts, parallel filtering)")
     _add_backend(p)
+
+
+def _add_arm(p: argparse.ArgumentParser) -> None:
+    """``--arm``, ``--tool``, ``--tool-length`` (the shared arguments; ``--params`` is each command's own)."""
+    from ._cli import add_arm_arguments
+
+    add_arm_arguments(p, params=False)
 
 
 def _add_backend(p: argparse.ArgumentParser) -> None:
@@ -1414,28 +1433,35 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--seed", type=nonneg_int, default=0, help="seed of the random starts (default 0)")
     e.add_argument("--random", type=nonneg_int, default=10, help="random trajectories compared (default 10)")
     e.add_argument("--maxiter", type=nonneg_int, default=100, help="optimiser iterations (default 100)")
-    e.add_argument("--tool", default=dvrk.DEFAULT_TOOL, help=f"dVRK tool (default {dvrk.DEFAULT_TOOL})")
+    _add_arm(e)
     e.add_argument("-o", "--output", required=True, metavar="TRAJ.csv", help="trajectory file to write")
     _add_backend(e)
     e.add_argument("--plot", metavar="TRAJ.png", help="plot one period")
     return top
 
 
-def _processing(args: argparse.Namespace) -> Processing:
+def _processing(args: argparse.Namespace, arm: PSM) -> Processing:
     return Processing(order=args.order, cutoff=None if args.cutoff == 0 else args.cutoff, edge=args.edge,
-                      velocity=args.velocity, tool=args.tool, regressor_filter=args.regressor_filter)
+                      velocity=args.velocity, tool=args.tool, regressor_filter=args.regressor_filter,
+                      tool_length=args.tool_length, arm=arm)
 
 
 def _load(args: argparse.Namespace, bodies: str | None = None) -> PSM:
     """The model of a command: ``--params`` (its bodies must agree with ``bodies`` if given), else
     ``PSM(bodies=bodies)`` (the package's defaults); with ``--backend``."""
     if args.params is None:
-        return PSM(bodies=bodies or "dvrk", backend=args.backend)
+        if args.arm is not None:
+            return PSM(arm=args.arm, backend=args.backend, tool=args.tool, tool_length=args.tool_length)
+        return PSM(bodies=bodies or "dvrk", backend=args.backend, tool=args.tool, tool_length=args.tool_length)
     from .params import load_params
 
     arm = load_params(args.params)
     if bodies is not None and bodies != arm.body_set:
         raise ValueError(f"--bodies {bodies} differs from the bodies of {args.params} ({arm.body_set})")
+    if args.arm is not None and arm.arm.name != load_arm(args.arm).name:
+        raise ValueError(f"--arm {args.arm}: {args.params} describes the {arm.arm.name!r} arm")
+    if args.tool is not None or args.tool_length is not None:
+        arm = arm._replace(tool=args.tool, tool_length=args.tool_length)
     return arm if args.backend == "auto" else arm.with_backend(args.backend)
 
 
@@ -1446,14 +1472,13 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     for out in (args.output, args.report, args.plot):
         if out is not None:
             check_output_path(out, inputs)
-    options = _processing(args)
     rec = read_recording(args.data, args.format, args.rate)
     if rec.tau is None:
         raise ValueError(f"{args.data}: a fit needs the efforts ({', '.join(CSV_TAU)})")
+    arm = _load(args, args.bodies)
     if args.params is None:     # the dVRK's gravity (the recording's base frame), explicitly
-        arm = PSM(bodies=args.bodies or "dvrk", g0=dvrk.g0_from_dvrk(), backend=args.backend)
-    else:
-        arm = _load(args, args.bodies)
+        arm = arm._replace(g0=dvrk.g0_from_dvrk(arm=arm))
+    options = _processing(args, arm)
     args.bodies = arm.body_set
     samples = process(rec, options)
     if args.hold_out >= samples.n:
@@ -1541,7 +1566,7 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     check_output_path(args.output, [args.data, args.params])
     arm = _load(args)
     rec = read_recording(args.data, args.format, args.rate)
-    efforts = predict(arm, rec, _processing(args))
+    efforts = predict(arm, rec, _processing(args, arm))
     write_prediction(args.output, efforts, inputs=[args.data, args.params])
     n = int(np.sum(np.all(np.isfinite(efforts), axis=1)))
     msg = f"{rec.n} lines written to {args.output} ({n} predicted, {rec.n - n} empty at the ends)"
@@ -1566,9 +1591,9 @@ def _cmd_excite(args: argparse.Namespace) -> int:
     exc = optimise_excitation(arm, args.harmonics, args.base_frequency, max_velocity=args.max_velocity,
                               max_acceleration=args.max_acceleration, margin=args.margin, seed=args.seed,
                               n_random=max(1, args.random), maxiter=args.maxiter, rate=args.rate)
-    write_excitation(args.output, exc, args.rate, args.periods, args.tool)
+    write_excitation(args.output, exc, args.rate, args.periods, arm=arm)
     if args.plot:
-        plot_excitation(args.plot, exc, args.rate, args.tool)
+        plot_excitation(args.plot, exc, args.rate, arm=arm)
     rc = exc.random_cond
     print(f"excitation: {args.harmonics} harmonics of {args.base_frequency:g} Hz (period {exc.period:.4g} s), "
           f"{exc.iterations} iterations, {exc.seconds:.1f} s")

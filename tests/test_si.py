@@ -528,3 +528,40 @@ def test_check_rows_pass_for_the_si_arm():
     assert all(r.passed for r in rows), [r.name for r in rows if not r.passed]
     assert "pin mimic" in names and "pin tree" in names and "yourdfpy" in names and "MuJoCo" in names
     assert len(rows) == 39
+
+
+def test_identify_fit_and_predict_for_the_si_arm(tmp_path):
+    """``identify fit --arm si`` on a synthetic Si recording (controller values, efforts of the Si model with
+    known friction) recovers the friction and writes a parameter file of the Si arm; ``identify predict``
+    with it reproduces the efforts. (No public Si recording exists: this is how a lab gets its set.)"""
+    pytest.importorskip("cvxpy")
+    from dvrk_model.actuation import Actuation
+    from dvrk_model.params import load_params
+
+    t = np.arange(0.0, 8.0, 1 / 200)
+    w = 2 * np.pi * 0.25
+    amp, harm, ph, mid = np.array([0.6, 0.5, 0.1]), np.array([1, 2, 3]), np.array([0.0, 0.3, 0.5]), np.array([0, 0, 0.15])
+    q = mid + amp * np.sin(np.outer(t, harm * w) + ph)
+    qd = amp * harm * w * np.cos(np.outer(t, harm * w) + ph)
+    qdd = -amp * (harm * w) ** 2 * np.sin(np.outer(t, harm * w) + ph)
+    act = Actuation(coulomb=[0.1, 0.1, 0.5], viscous=[0.05, 0.05, 1.0], offset=[0, 0, 0], armature=[0.01, 0.01, 0.1])
+    truth = PSM(arm="si", actuation=act, g0=dvrk.g0_from_dvrk(arm="si"))
+    qb, qbd, qbdd = dvrk.joints_from_dvrk(q, qd, qdd, arm=truth)
+    tau = dvrk.efforts_to_dvrk(truth.actuator_forces(qb, qbd, qbdd), arm=truth)
+    rec, fit, pred = tmp_path / "si.csv", tmp_path / "si_fit.toml", tmp_path / "pred.csv"
+    np.savetxt(rec, np.column_stack([t, q, qd, tau]), delimiter=",", comments="",
+               header="t,q_yaw,q_pitch,q_insertion,qd_yaw,qd_pitch,qd_insertion,tau_yaw,tau_pitch,tau_insertion")
+    common = ["--data", str(rec), "--format", "csv", "--cutoff", "0"]
+    r = _cli("identify", "fit", "--arm", "si", *common, "--method", "ols", "-o", str(fit))
+    assert r.returncode == 0, r.stderr
+    model = load_params(fit)
+    assert model.arm.name == "si"
+    # the file holds the physically consistent parameters nearest the least-squares fit (identify's rule):
+    # Coulomb and viscous friction come back to ~1e-2 (the armature lumps with the bodies' inertia)
+    for term in ("coulomb", "viscous"):
+        assert np.allclose(getattr(model.actuation, term), getattr(act, term), rtol=3e-2, atol=0), term
+    r = _cli("identify", "predict", "--params", str(fit), *common, "-o", str(pred))
+    assert r.returncode == 0, r.stderr
+    p = np.genfromtxt(pred, delimiter=",", skip_header=1)
+    ok = ~np.isnan(p).any(axis=1)
+    assert ok.sum() > 1000 and np.max(np.abs(p[ok] - tau[ok])) < 1e-2 * np.max(np.abs(tau))
