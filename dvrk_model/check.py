@@ -228,9 +228,12 @@ def spec_rows(arm: PSM, states: States) -> list[CheckRow]:
     if arm.rcm_index is None or arm.arm.polar is None:     # the identities of an arm with an RCM and a polar form
         return []
     g = arm.geometry
-    F = arm.body_frames(states.qbar)                  # (n, bodies + 1, 4, 4)
-    tool, holder = arm.tool_index, arm.rcm_index
-    p4, z4, p5 = F[:, holder + 1, :3, 3], F[:, holder + 1, :3, 2], F[:, tool + 1, :3, 3]
+    tool, holder, path = arm.tool_index, arm.rcm_index, arm.tool_path
+    if holder not in path:
+        return []
+    F = arm.frames(states.qbar)                       # (n, len(path) + 1, 4, 4): frame 0, then the tool's path
+    i4, i5 = path.index(holder) + 1, len(path)
+    p4, z4, p5 = F[:, i4, :3, 3], F[:, i4, :3, 2], F[:, i5, :3, 3]
     d5 = arm.joint_map(states.qbar)[:, tool]
     home = arm.fk(np.zeros(len(arm.joint_names)))
     distance = g.b * np.cos(g.gamma) if isinstance(g, Geometry) else arm.arm.rcm_distance(g)
@@ -620,7 +623,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.robot is not None:
             if args.urdf or args.params or args.bodies or args.mjcf or args.arm:
-                raise ValueError("--robot cannot be combined with --urdf, --params, --arm, --bodies or --mjcf")
+                raise ValueError("--robot cannot be combined with --urdf, --params, --bodies or --mjcf (or --arm)")
             rows = _robot_rows(args.robot, args.samples, args.seed)
             title = f"dvrk_model.check --robot {args.robot}: {args.samples} random states, seed {args.seed}"
             meta: dict[str, Any] = {"robot": args.robot}
