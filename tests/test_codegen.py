@@ -156,13 +156,14 @@ def test_the_generated_code_reads_the_one_definition(monkeypatch, tmp_path):
     """Change one DH constant of one body (the second loop's offset along the pitch axis): `--check` fails,
     the committed module is refused (never silently wrong), the hand-written backend sees the change at once,
     and regenerated code (numpy and C) sees it too."""
-    from dvrk_model import model
+    from dvrk_model.arm import load_arm
 
     rng = np.random.default_rng(SEED)
     st = _states(rng, 6)
     q, qd, qdd = st["qbar"], st["qbar_d"], st["qbar_dd"]
     before = PSM(backend="newton-euler").rnea(q, qd, qdd)
-    monkeypatch.setattr(model, "PITCH_AXIS_OFFSET", model.PITCH_AXIS_OFFSET + 0.01)
+    constants = load_arm("classic").constants                 # the arm's data (dvrk_model/data/arms/classic.toml)
+    monkeypatch.setitem(constants, "pitch_axis_offset", float(constants["pitch_axis_offset"]) + 0.01)
     assert codegen.main(["--check", "--quiet"]) == 1
     with pytest.raises(RuntimeError, match="stale"):
         PSM(backend="generated")
