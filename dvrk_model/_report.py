@@ -80,16 +80,18 @@ def shadowed_build(package_dir: str | None = None) -> str:
         package_dir = os.path.dirname(os.path.abspath(dvrk_model.__file__))
     if _extension_files(package_dir):
         return ""
-    try:
-        dist = metadata.distribution("dvrk-model")
-    except metadata.PackageNotFoundError:
-        return ""
-    for f in dist.files or ():
-        name = str(f).replace("\\", "/")
-        if name.startswith("dvrk_model/generated/_psm_dynamics") and name.endswith((".so", ".pyd")):
-            installed = os.path.dirname(os.path.dirname(os.path.abspath(str(dist.locate_file(f)))))
-            if os.path.isfile(str(dist.locate_file(f))) and os.path.realpath(installed) != os.path.realpath(package_dir):
-                return installed
+    # every distribution of that name on sys.path: a source tree holds its own dvrk_model.egg-info (left by
+    # `pip install .`), found first, which lists no extension
+    for dist in metadata.distributions():
+        if (dist.metadata["Name"] or "").lower().replace("_", "-") != "dvrk-model":
+            continue
+        for f in dist.files or ():
+            name = str(f).replace("\\", "/")
+            if name.startswith("dvrk_model/generated/_psm_dynamics") and name.endswith((".so", ".pyd")):
+                located = os.path.abspath(str(dist.locate_file(f)))
+                installed = os.path.dirname(os.path.dirname(located))
+                if os.path.isfile(located) and os.path.realpath(installed) != os.path.realpath(package_dir):
+                    return installed
     return ""
 
 

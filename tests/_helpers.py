@@ -2,7 +2,7 @@
 
 Tolerance tiers (absolute for quantities of order 1 in SI units; pass them as rtol=/atol=):
 
-- ``EXACT``   1e-12: two exact float64 algorithms (Newton–Euler vs Pinocchio, identities of SPEC).
+- ``EXACT``   1e-12: two exact float64 algorithms (Newton–Euler vs Pinocchio, identities of docs/model.md).
 - ``EXACT_LOOSE`` 1e-10: exact algorithms on long chains or larger magnitudes (UR10 masses ~10 kg).
 - ``FD_STEP`` 1e-6 and ``FD`` ~ sqrt(FD_STEP) scaled: central finite differences (error O(h²) plus
   rounding eps/h ≈ 1e-10), so 1e-7 is a comfortable bound for order-1 quantities.

@@ -747,18 +747,16 @@ def _fake_distribution(monkeypatch, site: Path, files: list[str]):
     from importlib import metadata
 
     class Dist:
-        def __init__(self):
+        def __init__(self, name, files):
+            self.metadata = {"Name": name}
             self.files = [Path(f) for f in files]
 
         def locate_file(self, f):
             return site / f
 
-    def distribution(name):
-        if name != "dvrk-model":
-            raise metadata.PackageNotFoundError(name)
-        return Dist()
-
-    monkeypatch.setattr(metadata, "distribution", distribution)
+    # the source tree's own egg-info (no extension listed) comes first, as on sys.path after `pip install .`
+    dists = [Dist("dvrk_model", ["dvrk_model/__init__.py"]), Dist("numpy", [files[-1]]), Dist("dvrk-model", files)]
+    monkeypatch.setattr(metadata, "distributions", lambda: iter(dists))
 
 
 def test_a_source_tree_shadowing_an_installed_build_is_named(tmp_path, monkeypatch):

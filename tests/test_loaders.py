@@ -6,7 +6,7 @@ is not installed is skipped with the reason — never a silent pass.
 
 Independent references: the package's DH frames (``PSM.body_frames``, ``PSM.fk``) mapped into the
 dVRK base frame by X and into URDF link frames by ``N_k = Trans_x(a_k) Rot_x(α_k)``, both written
-out here; the dVRK joint map of ref/dvrk-psm.md §1; Pinocchio for the Robotics Toolbox bug.
+out here; the dVRK joint map of docs/model.md §12; Pinocchio for the Robotics Toolbox bug.
 """
 
 from __future__ import annotations

@@ -1,11 +1,11 @@
-"""Pinocchio facts and bugs with mimic joints (SPEC §10), each stated by a test.
+"""Pinocchio facts and bugs with mimic joints (docs/model.md §14), each stated by a test.
 
 A test here asserts that a bug is still *present*. When a new Pinocchio fixes
 it, the test fails with a message saying so: then drop the workaround in
-dvrk_model/_pin.py / dvrk_model/check.py / dvrk_model/urdf.py, update SPEC §10 and this file.
+dvrk_model/_pin.py / dvrk_model/check.py / dvrk_model/urdf.py, update docs/model.md §14 and this file.
 
 References are independent of the buggy call: the tree reading of the same URDF
-(mimic ignored) projected with A (SPEC §8; :class:`dvrk_model._pin.Readings` only
+(mimic ignored) projected with A (docs/model.md §8; :class:`dvrk_model._pin.Readings` only
 permutes, flips signs and rotates by the constant X), and the hand-written model.
 """
 
@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 CLASSIC = vendored("dvrk-classic-psm1.urdf")
 BUG_PRESENT = 1e-3   # an error this large is a wrong answer, not rounding (entries are of order 0.01–1)
 FIXED = ("pin {v}: {what} is now correct with mimic joints (largest error {err:.2e}); the pin 4.1.0 bug "
-         "is fixed — remove the workaround ({where}), update SPEC §10 and this test")
+         "is fixed — remove the workaround ({where}), update docs/model.md §14 and this test")
 
 _INERTIAL = ('<inertial><origin xyz="{x} 0 0"/><mass value="{m}"/>'
              '<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.025"/></inertial>')
@@ -181,7 +181,7 @@ def test_bug_aba_in_parallel_crashes_on_mimic_models():
     proc = subprocess.run([sys.executable, "-c", _ABA_IN_PARALLEL.format(path=str(ROOT / "urdf" / "psm.urdf"))],
                           capture_output=True, text=True, timeout=120, check=False)
     assert proc.returncode < 0, (f"pin {pin.__version__}: abaInParallel no longer crashes on mimic models (exit "
-                                 f"{proc.returncode}: {proc.stderr[-300:]}); update SPEC §10 and this test")
+                                 f"{proc.returncode}: {proc.stderr[-300:]}); update docs/model.md §14 and this test")
 
 
 def test_workaround_forward_dynamics_solve_m_tau_minus_nle(readings):
@@ -206,7 +206,7 @@ def test_bug_mimic_joint_visited_before_its_sibling_driver_is_refused():
         assert "mimic joint is not in the kinematic tree" in str(exc)
         return
     pytest.fail(f"pin {pin.__version__} now reads a mimic joint named before its sibling driver: drop "
-                "_check_visit_order in dvrk_model/urdf.py, update SPEC §10 and this test")
+                "_check_visit_order in dvrk_model/urdf.py, update docs/model.md §14 and this test")
 
 
 def test_published_classic_urdf_is_refused_with_mimic_because_its_mimic_joints_are_continuous():
@@ -223,7 +223,7 @@ def test_published_classic_urdf_is_refused_with_mimic_because_its_mimic_joints_a
     except ValueError as exc:
         assert "Mimicking and mimicked configuration spaces have different sizes" in str(exc)
     else:
-        pytest.fail(f"pin {pin.__version__} now reads continuous mimic joints: update SPEC §10 and this test")
+        pytest.fail(f"pin {pin.__version__} now reads continuous mimic joints: update docs/model.md §14 and this test")
     patched = text.replace('type="continuous">', f'type="revolute">{_LIMIT}')
     model = pin.buildModelFromXML(patched, mimic=True)
     names = [model.names[i] for i in range(1, model.njoints)]

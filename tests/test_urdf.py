@@ -2,8 +2,8 @@
 the change of frame of the linear parameters, atomic export, CLI.
 
 Independent references: the XML read back by the standard library (values); the dVRK controller's
-modified-DH table (PSM.json + the Large Needle Driver, ref/dvrk-psm.md §1) and the dVRK Classic
-URDF (ref/dvrk-classic-psm1.urdf), for the joint values; scipy's Rotation (rpy convention);
+modified-DH table (PSM.json + the Large Needle Driver, docs/model.md §12) and the dVRK Classic
+URDF (vendored: tests/data/dvrk-classic-psm1.urdf), for the joint values; scipy's Rotation (rpy convention);
 Pinocchio (inertials placed in the world, ``SE3.act`` on inertias, its dynamic parameters).
 """
 
