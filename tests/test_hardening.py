@@ -1420,3 +1420,25 @@ def test_limits_that_exclude_or_touch_home_do_not_fail_the_mujoco_rows(tmp_path,
     out, err = capsys.readouterr()
     assert code == EXIT_OK, "\n".join(ln for ln in out.splitlines() if "FAIL" in ln) + err
     assert re.search(r"MuJoCo MJCF --rigid: qacc .* pass", out)
+
+
+# ---- a fresh clone: vendored reference files, recordings from DVRK_MODEL_RECORDINGS ------------------------
+def test_vendored_urdfs_are_in_the_repository_with_their_licence():
+    from _helpers import DATA, vendored
+
+    licence = (DATA / "LICENSE-dvrk_model").read_text()
+    assert "MIT License" in licence and "Copyright (c) 2024 da Vinci Research Kit" in licence
+    for name in ("dvrk-classic-psm1.urdf", "dvrk-si-psm1.urdf"):
+        head = vendored(name).read_text(encoding="utf-8")[:600]
+        assert "MIT License, Copyright (c) 2024 da Vinci Research Kit" in head and name in licence
+    with pytest.raises(FileNotFoundError, match="not in"):
+        vendored("no-such.urdf")
+
+
+def test_recordings_come_from_the_environment_variable(tmp_path, monkeypatch):
+    from _helpers import recording, recordings_dir
+
+    monkeypatch.setenv("DVRK_MODEL_RECORDINGS", str(tmp_path))
+    assert recording("dvrk-psm-recording/one_results.csv") == tmp_path / "dvrk-psm-recording" / "one_results.csv"
+    monkeypatch.delenv("DVRK_MODEL_RECORDINGS")
+    assert recordings_dir() == ROOT.parent / "shared" / "data"
