@@ -1443,7 +1443,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     from ._io import check_outputs
 
     inputs = [args.data, args.params]
-    check_outputs(("-o", args.output, None), ("--report", args.report, None), ("--plot", args.plot, ".png"), inputs=inputs)
+    check_outputs(("-o", args.output, ".toml"), ("--report", args.report, None), ("--plot", args.plot, ".png"), inputs=inputs)
     options = _processing(args)
     rec = read_recording(args.data, args.format, args.rate)
     if rec.tau is None:

@@ -1319,7 +1319,7 @@ def _cli(module: str, argv: list[str], capsys) -> tuple[int, str]:
 @pytest.mark.parametrize("argv, expected", [
     (["fit", "--data", "{rec}", "-o", "X.toml", "--report", "X.toml"], "-o and --report are the same file"),
     (["fit", "--data", "{rec}", "-o", "X.toml", "--plot", "X.toml"], "--plot X.toml: expected a file name ending in .png"),
-    (["fit", "--data", "{rec}", "-o", "X.png", "--plot", "X.png"], "-o and --plot are the same file"),
+    (["fit", "--data", "{rec}", "-o", "X.png", "--plot", "X.png"], "-o X.png: expected a file name ending in .toml"),
     (["excite", "-o", "X.png", "--plot", "X.png"], "-o and --plot are the same file"),
 ])
 def test_two_outputs_one_file_is_refused_before_anything_is_written(tmp_path, monkeypatch, capsys, argv, expected):
