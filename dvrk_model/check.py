@@ -617,6 +617,8 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 arm = PSM(bodies=args.bodies or "dvrk", backend="newton-euler")
             urdf_xml = _read_urdf(args.urdf) if args.urdf else None
+            if args.mjcf and not mujoco_available():   # a requested file that cannot be checked: refused, exit 2
+                raise ValueError(f"--mjcf {args.mjcf!r} needs MuJoCo: the Python package 'mujoco' (pip install 'dvrk-model[sim]')")
             mjcf_xml = _read_urdf(args.mjcf, "MJCF") if args.mjcf else None
             rows = run_checks(arm, urdf_xml, args.samples, args.seed, progress, names=args.names, mjcf_xml=mjcf_xml)
             reason = generated_unavailable(arm)

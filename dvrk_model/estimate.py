@@ -32,14 +32,15 @@ needs q̄̈ and drops the filter's edge samples.
 :class:`ContactDetector`: per-joint thresholds from the residual on free motion (a recording without
 contact): contact where any ``|r_j|`` exceeds its threshold.
 
-Command line: ``python -m dvrk_model.estimate --data REC -o FORCES.csv`` (``--help``). Measurements
-and the validation in MuJoCo: ``docs/estimate.md`` and ``tests/test_estimate.py``.
+Command line: ``python -m dvrk_model estimate --data REC -o FORCES.csv`` (``--help``). Measurements
+and the validation in MuJoCo: the README's "Sensing contact without a force sensor" and
+``tests/test_estimate.py``.
 """
 
 from __future__ import annotations
 
 import math
-import sys
+import os
 from dataclasses import dataclass
 from typing import Any, Sequence
 
@@ -411,7 +412,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     outs = [x for x in (args.output, args.plot) if x]
     for o in outs:
         check_output_path(o, inputs=inputs)
-    if len({__import__("os").path.realpath(o) for o in outs}) < len(outs):
+    if len({os.path.realpath(o) for o in outs}) < len(outs):
         raise ValueError("-o and --plot name the same file; give two different paths")
     if args.plot and not args.plot.lower().endswith((".png", ".pdf", ".svg")):
         raise ValueError(f"--plot must end in .png, .pdf or .svg; got {args.plot!r}")
@@ -432,7 +433,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"wrote {args.output} ({rec.n} rows; {int(np.sum(~est.ok))} without a tip force (tip within "
           f"{MIN_LEVER:g} m of the RCM); contact on {int(np.sum(est.contact))})")
     if args.plot:
-        print(f"wrote {plot(est, args.plot, f'{args.data}: momentum observer, K = {args.gain:g} rad/s')}")
+        name = os.path.basename(args.data)
+        print(f"wrote {plot(est, args.plot, f'{name}: momentum observer, K = {args.gain:g} rad/s')}")
     return 0
 
 

@@ -241,41 +241,17 @@ def test_cli_nan_short_and_same_output_refused(tmp_path):
 
 # ---- MuJoCo: a known force at the tool tip ----------------------------------------------------------------
 def _mujoco_run(arm: PSM, force, q0, v, *, T: float = 2.0, dt: float = 1e-3, amp=(0.01, 0.01, 0.002), w: float = 2.0):
-    """Track ``q0 + v t + amp sin(w t)`` under the package's feed-forward plus PD, with ``force(t)`` (3,) [N]
-    in the dVRK base frame applied at the tool tip (``xfrc_applied`` on the tip's body, with the moment of
-    the offset to its centre of mass). Returns t, q̄, q̄̇ and the motors' efforts τ̄ at every MuJoCo step."""
-    mujoco = pytest.importorskip("mujoco", reason="MuJoCo is not installed (pip install mujoco)")
-    from dvrk_model.mjcf import load_mjcf, mjcf_string
+    """Track ``q0 + v t + amp sin(w t)`` in MuJoCo under the package's feed-forward plus PD with ``force(t)``
+    [N] (dVRK base frame) at the tool tip (:func:`dvrk_model.mujoco.track_with_tip_force`)."""
+    pytest.importorskip("mujoco", reason="MuJoCo is not installed (pip install mujoco)")
+    from dvrk_model.mujoco import track_with_tip_force
 
-    ma = load_mjcf(mjcf_string(arm), arm)
-    m, d = ma.model, ma.data
-    m.opt.timestep = dt
-    sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "tool_tip")
-    bid = m.site_bodyid[sid]
     q0, v, amp = (np.asarray(x, float) for x in (q0, v, amp))
 
     def ref(t):
         return q0 + v * t + amp * np.sin(w * t), v + amp * w * np.cos(w * t), -amp * w * w * np.sin(w * t)
 
-    q, qd, _ = ref(0.0)
-    ma.set_state(q, qd)
-    mujoco.mj_forward(m, d)
-    kp, kd = np.array([200.0, 200.0, 2000.0]), np.array([20.0, 20.0, 100.0])
-    n = int(round(T / dt))
-    out = np.zeros((3, n, 3))
-    for k in range(n):
-        t = k * dt
-        q, qd = ma.qbar()
-        qr, qrd, qrdd = ref(t)
-        tau = arm.feedforward(qr, qrd, qrdd) + kp * (qr - q) + kd * (qrd - qd)
-        out[:, k] = q, qd, tau
-        F = np.asarray(force(t), float)
-        d.ctrl[:] = dvrk.efforts_to_dvrk(tau)
-        d.xfrc_applied[:] = 0.0
-        d.xfrc_applied[bid, :3] = F
-        d.xfrc_applied[bid, 3:] = np.cross(d.site_xpos[sid] - d.xipos[bid], F)
-        mujoco.mj_step(m, d)
-    return np.arange(n) * dt, out[0], out[1], out[2]
+    return track_with_tip_force(arm, ref, force, T, timestep=dt)
 
 
 def _lowpass(x: np.ndarray, K: float, dt: float) -> np.ndarray:
@@ -459,3 +435,16 @@ def test_default_thresholds_are_the_recordings_999th_percentile():
     est = E.estimate_recording(PSM(), rec)
     th = np.quantile(np.abs(est.residual[200:-200]), 0.999, axis=0)
     np.testing.assert_allclose(E.DEFAULT_THRESHOLDS, th, rtol=0.01)
+
+
+def test_dvrk_coordinate_versions_are_the_signed_maps():
+    from dvrk_model.compensation import feedforward_efforts, holding_efforts
+
+    arm = reference_psm()
+    u = np.array([[0.3, -0.2, 0.12], [-0.5, 0.4, 0.2]])
+    ud, udd = np.array([[0.1, -0.3, 0.02]] * 2), np.array([[1.0, 0.5, -0.1]] * 2)
+    S = np.array([-1.0, -1.0, 1.0])                      # the Classic's signs (README "Using it with a dVRK")
+    qbar = S * u + [0.0, 0.0, -0.0156]                   # LND: insertion offset −(0.4318 − 0.4162) m
+    np.testing.assert_allclose(holding_efforts(u, arm), S * arm.holding_forces(qbar), atol=EXACT)
+    np.testing.assert_allclose(feedforward_efforts(u, ud, udd, arm), S * arm.feedforward(qbar, S * ud, S * udd),
+                               atol=EXACT)

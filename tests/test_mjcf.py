@@ -568,3 +568,81 @@ def test_render_offscreen_or_skip_cleanly(tmp_path):
 
     img = mpimg.imread(out)
     assert img.shape[0] > 300 and img[..., :3].std() > 0.05           # not blank
+
+
+def test_readme_mujoco_snippet_runs():
+    """The README's "Simulating in MuJoCo" snippet (three actuators: ``d.ctrl[:] = efforts``) runs as written."""
+    import os
+    import re
+
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = readme[readme.index("## Simulating in MuJoCo"):]
+    code = re.search(r"```python\n(import mujoco\n.*?)```", section, re.S).group(1)
+    cwd = os.getcwd()
+    try:
+        os.chdir(ROOT)
+        exec(compile(code, "README.md", "exec"), {})
+    finally:
+        os.chdir(cwd)
+
+
+# ---- hostile inputs (issue 23) -------------------------------------------------------------------------------
+def _run(*args: str, pre: str = "pass") -> subprocess.CompletedProcess:
+    """A command in a fresh interpreter; ``pre`` runs first (e.g. hiding MuJoCo)."""
+    code = (f"import sys; {pre}; from dvrk_model._cli import run_main; import importlib; "
+            f"mod = importlib.import_module(sys.argv[1]); raise SystemExit(run_main(mod.main, sys.argv[2:], "
+            f"prog='python -m ' + sys.argv[1]))")
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    return subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, env=env, cwd=ROOT,
+                          timeout=600)
+
+
+def test_export_refuses_a_subnormal_inertia_that_mujoco_cannot_load():
+    arm = reference_psm()
+    links = list(arm.links)
+    links[0] = LinkInertial(links[0].mass, links[0].com, np.diag([5e-324] * 3), links[0].name)
+    with pytest.raises(ValueError, match=r"body 'yaw_link'.*below MuJoCo's smallest value 1e-15"):
+        M.mjcf_string(reference_psm(links=links, actuation=arm.actuation))
+
+
+def test_every_output_is_checked_before_anything_is_written(tmp_path):
+    out = tmp_path / "K.xml"
+    p = _run("dvrk_model.mjcf", "-o", str(out), "--render", str(tmp_path / "bad.txt"))
+    assert p.returncode == 2 and "--render must end in .png" in p.stderr and not out.exists(), p.stderr
+    p = _run("dvrk_model.mjcf", "-o", str(out), "--q", "0", "0", "0.1")
+    assert p.returncode == 2 and "--q is the rendered pose" in p.stderr and not out.exists(), p.stderr
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--qbar-d0", "1e6", "0", "0"], "MuJoCo cannot start this run"),
+    (["--g0", "1e30", "0", "0"], "MuJoCo cannot start this run"),
+    (["--qbar-d0", "1e200", "0", "0"], "MuJoCo"),
+    (["--sample-rate", "10000", "--duration", "0.1"], "exceeds MuJoCo's step rate"),
+])
+def test_mujoco_instability_is_refused_not_reported_as_success(args, message):
+    p = _run("dvrk_model.simulate", "--backend", "mujoco", "--duration", "0.2", *args)
+    assert p.returncode in (1, 2) and "success" not in p.stdout, (p.stdout, p.stderr)
+    assert len(p.stderr.strip().splitlines()) == 1 and message in p.stderr, p.stderr
+
+
+def test_mujoco_json_is_valid_json_with_null_tolerances():
+    import json
+
+    p = _run("dvrk_model.simulate", "--backend", "mujoco", "--duration", "0.1", "--json")
+    assert p.returncode == 0, p.stderr
+
+    def no_nan(x):
+        raise AssertionError(f"invalid JSON constant {x}")
+
+    s = json.loads(p.stdout, parse_constant=no_nan)
+    assert s["rtol"] is None and s["atol"] is None and s["success"] is True
+
+
+def test_without_mujoco_the_commands_name_the_package():
+    hide = "sys.modules['mujoco'] = None"
+    p = _run("dvrk_model.simulate", "--backend", "mujoco", "--duration", "0.1", pre=hide)
+    assert p.returncode == 2 and "'mujoco'" in p.stderr and "pip install" in p.stderr and "'?'" not in p.stderr, \
+        p.stderr
+    p = _run("dvrk_model.check", "--mjcf", str(COMMITTED), "--samples", "2", pre=hide)
+    assert p.returncode == 2 and "needs MuJoCo" in p.stderr and "pip install" in p.stderr, p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1
