@@ -37,7 +37,7 @@ import numpy as np
 
 from ._validate import as_float_array, batch_shape, finite_result
 from .actuation import ACTUATION_TERMS, Actuation, actuation_regressor
-from .arm import Arm, ArmGeometry, Body, Geometry, JointLimits, coupling_matrix, load_arm, offsets
+from .arm import Arm, ArmGeometry, Body, Geometry, JointLimits, _number, coupling_matrix, evaluate, load_arm, offsets
 from .dh import Chain, DHRow, Tree, frame_jacobian
 from .dynamics import TreeModel
 from .evaluators import select
@@ -59,8 +59,6 @@ DEFAULT_LIMITS = _CLASSIC.limits()
 
 def _polar_chain(arm: Arm, geometry: Any = None) -> Chain:
     env = arm.env(geometry)
-    from .arm import _number, evaluate
-
     rows = tuple(DHRow(*(float(_number(evaluate(v, env, f"{arm.name}: polar"), False)) for v in r[:4]), r[4])
                  for r in arm.polar)
     return Chain(rows)
@@ -295,6 +293,21 @@ class PSM:
         return len(self.bodies)
 
     @property
+    def tool_index(self) -> int:
+        """Index of the arm's tool body (its frame is the tool tip) in :attr:`bodies`."""
+        return self._tool_index()
+
+    @property
+    def tool_path(self) -> tuple[int, ...]:
+        """Indices of the bodies from the base to the tool body (the serial path :meth:`frames` follows)."""
+        return self._path
+
+    @property
+    def rcm_index(self) -> int | None:
+        """Index of the body whose frame locates the RCM (:meth:`rcm`), or None if the arm declares none."""
+        return self._rcm_body
+
+    @property
     def joint_names(self) -> tuple[str, ...]:
         """The actuated joints, in q̄ order."""
         return self.arm.joint_names
@@ -490,6 +503,10 @@ class PSM:
         actuated joint j and actuation term t ``e_j basis_t(q̄̇_j, q̄̈_j)`` (:mod:`dvrk_model.actuation`).
         Independent of the parameters.
         """
+        if self._single_state is not None:            # the compiled kernel: rigid and actuation columns at once
+            out = self._single_state.regressor(qbar, qbar_d, qbar_dd)
+            if out is not None:
+                return out
         s = self._states(qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
 
         def compute() -> np.ndarray:
@@ -503,7 +520,15 @@ class PSM:
 
     def actuator_forces(self, qbar: Any, qbar_d: Any, qbar_dd: Any) -> np.ndarray:
         """What the motors supply (..., m): ``τ̄ + Σ_t c_t basis_t(q̄̇, q̄̈)`` — today
-        ``τ̄ + I_a q̄̈ + f_c sign(q̄̇) + f_v q̄̇ + f_o`` (N·m or N)."""
+        ``τ̄ + I_a q̄̈ + f_c sign(q̄̇) + f_v q̄̇ + f_o`` (N·m or N).
+
+        One state on the compiled extension runs its kernel of the same sum (the generated code packs
+        this model's actuation coefficients; it exists only when the actuation terms are the ones it knows).
+        """
+        if self._single_state is not None:
+            out = self._single_state.actuator_forces(qbar, qbar_d, qbar_dd)
+            if out is not None:
+                return out
         s = self._states(qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
         return self._finite("PSM.actuator_forces", lambda: self._evaluator.rnea(s["qbar"], s["qbar_d"], s["qbar_dd"])
                             + self.actuation.forces(s["qbar_d"], s["qbar_dd"]), s)
@@ -514,8 +539,13 @@ class PSM:
 
         Friction is evaluated at the given velocity, with ``sign(0) = 0`` (no stiction: at exactly
         zero velocity the Coulomb term is zero). The evaluator solves with the armature diagonal
-        ``I_a`` and the non-rigid bias ``f(q̄̇)`` of :attr:`actuation`.
+        ``I_a`` and the non-rigid bias ``f(q̄̇)`` of :attr:`actuation` (one state on the compiled
+        extension: its LDLᵀ kernel with the same packed coefficients).
         """
+        if self._single_state is not None:
+            out = self._single_state.forward_dynamics(qbar, qbar_d, tau)
+            if out is not None:
+                return out
         s = self._states(qbar=qbar, qbar_d=qbar_d, tau=tau)
         return self._finite("PSM.forward_dynamics", lambda: self._evaluator.forward_dynamics(
             s["qbar"], s["qbar_d"], s["tau"], self.actuation), s)
