@@ -635,6 +635,8 @@ def main(argv: list[str] | None = None) -> int:
             if args.params and args.bodies and arm.body_set != args.bodies:
                 raise ValueError(f"--bodies {args.bodies}: {args.params} describes the {arm.body_set!r} bodies")
             urdf_xml = _read_urdf(args.urdf) if args.urdf else None
+            if args.mjcf and not mujoco_available():   # a requested file that cannot be checked: refused, exit 2
+                raise ValueError(f"--mjcf {args.mjcf!r} needs MuJoCo: the Python package 'mujoco' (pip install 'dvrk-model[sim]')")
             mjcf_xml = _read_urdf(args.mjcf, "MJCF") if args.mjcf else None
             if mjcf_xml is not None:        # nested <replicate>s: refused before MuJoCo expands them
                 check_mjcf_size(mjcf_xml, quote(args.mjcf))
