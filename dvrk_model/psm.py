@@ -511,6 +511,8 @@ class PSM:
 
         def compute() -> np.ndarray:
             Y = self._evaluator.regressor(s["qbar"], s["qbar_d"], s["qbar_dd"])
+            if Y.shape[-1] == len(self.parameter_names):     # the evaluator computed the actuation columns too
+                return Y
             act = actuation_regressor(s["qbar_d"], s["qbar_dd"])
             batch = np.broadcast_shapes(Y.shape[:-2], act.shape[:-2])
             return np.concatenate([np.broadcast_to(Y, batch + Y.shape[-2:]),
@@ -530,8 +532,8 @@ class PSM:
             if out is not None:
                 return out
         s = self._states(qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
-        return self._finite("PSM.actuator_forces", lambda: self._evaluator.rnea(s["qbar"], s["qbar_d"], s["qbar_dd"])
-                            + self.actuation.forces(s["qbar_d"], s["qbar_dd"]), s)
+        return self._finite("PSM.actuator_forces", lambda: self._evaluator.actuator_forces(
+            s["qbar"], s["qbar_d"], s["qbar_dd"], self.actuation), s)
 
     def forward_dynamics(self, qbar: Any, qbar_d: Any, tau: Any) -> np.ndarray:
         """Accelerations (..., m) that the actuator forces ``tau`` (..., m) produce: the inverse of

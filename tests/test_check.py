@@ -441,12 +441,12 @@ def test_generated_rows_skip_with_a_reason_when_unavailable(monkeypatch, capsys)
                                           f"{C.generated_unavailable(PSM(backend='newton-euler'))}")
 def test_pinocchio_rows_use_the_hand_written_recursion(monkeypatch):
     """The rows against Pinocchio check the recursion, not the generated code the default PSM runs:
-    a broken generated rnea fails only the generated-code rows (rnea, and actuator_forces = rnea + actuation)."""
+    a broken generated rnea fails only the generated-code row."""
     from dvrk_model.codegen import GeneratedDynamics
 
     monkeypatch.setattr(GeneratedDynamics, "rnea", lambda self, *a: np.zeros(np.shape(a[0])))
     rows = C.run_checks(PSM(), samples=5, seed=0)
-    assert _failed(rows) == {"generated code: rnea = Newton-Euler", "generated code: actuator_forces = Newton-Euler"}
+    assert _failed(rows) == {"generated code: rnea = Newton-Euler"}
 
 
 # ---- not our URDF -------------------------------------------------------------------------------

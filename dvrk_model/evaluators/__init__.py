@@ -53,9 +53,12 @@ class Evaluator(Protocol):
     """The rigid-body terms of an arm's reduced dynamics (what :class:`dvrk_model.PSM` calls).
 
     Inputs are validated q̄-space arrays (..., m); outputs: (..., m) forces (N·m or N),
-    (..., m, m) matrices, ``regressor`` (..., m, 10 n) (the bodies' columns only). ``forward_dynamics``
+    (..., m, m) matrices, ``regressor`` (..., m, 10 n): the bodies' columns (an evaluator that computes the
+    actuation columns in the same pass, the generated code, may return all p columns). ``forward_dynamics``
     solves ``(B̄ + diag(armature)) q̄̈ = τ − bias(q̄̇) − C̄ q̄̇ − ḡ`` with the armature diagonal and the
-    non-rigid bias (friction) of ``actuation`` (a :class:`dvrk_model.actuation.Actuation`).
+    non-rigid bias (friction) of ``actuation`` (a :class:`dvrk_model.actuation.Actuation`);
+    ``actuator_forces`` is ``rnea + actuation.forces`` (the generated code fuses the two in one pass
+    when ``actuation`` is the one it packed).
     ``single``: an object with single-state kernels (``single.rnea(qbar, qbar_d, qbar_dd)`` … returning
     None when it cannot vouch for the result), or None.
     """
@@ -69,6 +72,7 @@ class Evaluator(Protocol):
     def mass_matrix(self, qbar: np.ndarray) -> np.ndarray: ...
     def coriolis(self, qbar: np.ndarray, qbar_d: np.ndarray) -> np.ndarray: ...
     def regressor(self, qbar: np.ndarray, qbar_d: np.ndarray, qbar_dd: np.ndarray) -> np.ndarray: ...
+    def actuator_forces(self, qbar: np.ndarray, qbar_d: np.ndarray, qbar_dd: np.ndarray, actuation: Any) -> np.ndarray: ...
     def forward_dynamics(self, qbar: np.ndarray, qbar_d: np.ndarray, tau: np.ndarray, actuation: Any) -> np.ndarray: ...
 
 

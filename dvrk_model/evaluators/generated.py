@@ -82,7 +82,14 @@ class Generated:
         return self._gen.coriolis(qbar, qbar_d)
 
     def regressor(self, qbar: np.ndarray, qbar_d: np.ndarray, qbar_dd: np.ndarray) -> np.ndarray:
-        return self._gen.regressor(qbar, qbar_d, qbar_dd)[..., :self._nl]
+        """The bodies' columns (..., 3, 10 n) — followed by the actuation columns of the packed terms, which the
+        generated kernel computes in the same pass (``PSM.regressor`` then uses them as they are)."""
+        return self._gen.regressor(qbar, qbar_d, qbar_dd)
+
+    def actuator_forces(self, qbar: np.ndarray, qbar_d: np.ndarray, qbar_dd: np.ndarray, actuation: Any) -> np.ndarray:
+        if actuation is self._actuation:                 # the packed one: one pass of the generated kernel
+            return self._gen.actuator_forces(qbar, qbar_d, qbar_dd)
+        return self.rnea(qbar, qbar_d, qbar_dd) + actuation.forces(qbar_d, qbar_dd)
 
     def forward_dynamics(self, qbar: np.ndarray, qbar_d: np.ndarray, tau: np.ndarray, actuation: Any) -> np.ndarray:
         if actuation is self._actuation:                 # the packed one: the generated solve

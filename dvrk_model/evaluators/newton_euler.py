@@ -54,6 +54,9 @@ class NewtonEuler:
         return regressor(self._tab(qbar), self._joints, qbar_d @ self._A.T, qbar_dd @ self._A.T, self._g0,
                          self._parents, self._A)
 
+    def actuator_forces(self, qbar: np.ndarray, qbar_d: np.ndarray, qbar_dd: np.ndarray, actuation: Any) -> np.ndarray:
+        return self.rnea(qbar, qbar_d, qbar_dd) + actuation.forces(qbar_d, qbar_dd)
+
     def forward_dynamics(self, qbar: np.ndarray, qbar_d: np.ndarray, tau: np.ndarray, actuation: Any) -> np.ndarray:
         B = self.mass_matrix(qbar) + np.diag(actuation.armature)
         bias = self.rnea(qbar, qbar_d, np.zeros_like(qbar_d)) + actuation.friction(qbar_d)

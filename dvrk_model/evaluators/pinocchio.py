@@ -169,6 +169,9 @@ class PinocchioEvaluator:
 
         return self._each(Y, (n, self._M.shape[1]), qbar, qbar_d, qbar_dd)
 
+    def actuator_forces(self, qbar: np.ndarray, qbar_d: np.ndarray, qbar_dd: np.ndarray, actuation: Any) -> np.ndarray:
+        return self.rnea(qbar, qbar_d, qbar_dd) + actuation.forces(qbar_d, qbar_dd)
+
     def forward_dynamics(self, qbar: np.ndarray, qbar_d: np.ndarray, tau: np.ndarray, actuation: Any) -> np.ndarray:
         B = self.mass_matrix(qbar) + np.diag(actuation.armature)
         bias = self.rnea(qbar, qbar_d, np.zeros_like(qbar_d)) + actuation.friction(qbar_d)
