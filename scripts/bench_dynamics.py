@@ -27,6 +27,16 @@ mapped to Pinocchio's configurations beforehand, outside the timed loops):
   compiled single-state kernel without PSM's input validation (what a fast path in ``PSM``
   costs); the numpy path of the generated code on a batch; the compiled batch on one thread.
 
+The head-to-head (issue 22; skipped by ``--quick``, alone with ``--peer-only``): at N = 10 000 on
+one thread, CPU time, medians of interleaved rounds, the package's batched kernels on every vector
+path of the extension (``scalar``, ``baseline``, ``avx2``, ``avx512`` as the CPU runs them) against
+the CasADi peer — a textbook recursive Newton–Euler of the same tree in CasADi SX built from the
+arm's definition (:func:`casadi_rnea`), CasADi's C with ``cse``, compiled with the package's flags
+and called in a C loop (and a variant sharing the cos/sin of q̄) — ``pin.rneaInParallel`` (1 thread)
+and ``pin.rnea``; with the flops per state counted in each code and the fraction of the peak
+measured by a small C probe (:func:`peak_probe`). CasADi is the ``bench`` extra
+(``pip install 'dvrk-model[bench]'``); without it the peer rows are skipped with a note.
+
 Python loops over many states are timed on a subset (at most ``--loop-cap`` states,
 a twentieth of it for the slow hand-written loop) and reported per state: a loop's cost
 is linear in its length. Those rows are marked ``*``. A "batched" row at N = 1 is one
@@ -61,8 +71,8 @@ ROOT = Path(__file__).resolve().parent.parent
 FULL_SIZES = (1, 100, 10_000, 100_000)
 QUICK_SIZES = (1, 100, 1_000)
 TARGET_N = 10_000
-#: scalar floating-point instructions a recent x86 core can issue per cycle (two FMA units and two adders:
-#: a generous bound for code that is about one third additions, two thirds multiplications)
+#: a nominal upper bound of scalar floating-point instructions per cycle (two FMA units and two adders), used
+#: only for the nominal-peak line; the head-to-head uses the peak measured by :func:`peak_probe`
 SCALAR_OPS_PER_CYCLE = 4
 
 

@@ -56,7 +56,8 @@ PATHS = ["newton-euler", "numpy", pytest.param("compiled", marks=pytest.mark.ski
 
 @contextlib.contextmanager
 def _no_extension():
-    with mock.patch.object(codegen, "compiled_status", lambda module=None: (None, "disabled by the test")), \
+    status = getattr(codegen, "runtime", codegen)          # where GeneratedDynamics looks compiled_status up
+    with mock.patch.object(status, "compiled_status", lambda module=None: (None, "disabled by the test")), \
             warnings.catch_warnings():
         warnings.simplefilter("ignore")
         yield

@@ -60,8 +60,8 @@ from .runtime import (
     SIMD_PATHS,
     TREE,
     GeneratedDynamics,
-    _Geometry,
-    _PROBE,
+    _PROBE,      # noqa: F401 - used by the tests (the probe geometry of the staleness check)
+    _Geometry,   # noqa: F401
     compiled_status,
     default_threads,
     params_of,
