@@ -186,7 +186,7 @@ def _table(where: str, key: str, x: Any, allowed: tuple[str, ...]) -> dict[str, 
         raise ParamsError(f"{where}: {key}: must be a table with keys {', '.join(allowed)}; got {_kind(x)}")
     unknown = [k for k in x if k not in allowed]
     if unknown:
-        raise ParamsError(f"{where}: {key_path((key, unknown[0]))}: unknown key; expected one of {', '.join(allowed)}")
+        raise ParamsError(f"{where}: {key_path((*key.split('.'), unknown[0]))}: unknown key; expected one of {', '.join(allowed)}")
     return x
 
 

@@ -112,9 +112,9 @@ def _load() -> str:
         return "load unknown"
 
 
-def measured(repeat: int, tests: bool, slow_run: bool, log: Path | None) -> dict[str, str]:
+def measured(repeat: int, tests: bool, slow_run: bool, log: Path | None, commands: bool = True) -> dict[str, str]:
     cores = os.cpu_count() or 1
-    out = {key: f"{_seconds(argv, repeat):.0f} s" for key, _, argv in TIMED}
+    out = {} if commands is False else {key: f"{_seconds(argv, repeat):.0f} s ({_load()})" for key, _, argv in TIMED}
     if tests:
         load = _load()
         wall, cpu, summary = _pytest(["--durations=40"], log)
@@ -171,6 +171,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python scripts/readme_figures.py", description=__doc__.split("\n\n")[0])
     p.add_argument("--rows-only", action="store_true", help="only the deterministic rows; keep README's timings")
     p.add_argument("--skip-tests", action="store_true", help="do not run the test suite (keep README's test figures)")
+    p.add_argument("--tests-only", action="store_true", help="only the test-run figures; keep README's command timings")
     p.add_argument("--slow-run", action="store_true", help="also time `python -m pytest -m slow` (long)")
     p.add_argument("--log", type=Path, help="write the default test run's output (with --durations=40) here")
     p.add_argument("--repeat", type=int, default=1, help="runs per timed command (median; default 1)")
@@ -181,7 +182,8 @@ def main(argv: list[str] | None = None) -> int:
     values = readme_values()
     values.update(deterministic_rows())
     if not args.rows_only:
-        values.update(measured(args.repeat, tests=not args.skip_tests, slow_run=args.slow_run, log=args.log))
+        values.update(measured(args.repeat, tests=not args.skip_tests, slow_run=args.slow_run, log=args.log,
+                               commands=not args.tests_only))
     new = table(values)
     print(new)
     if args.write:

@@ -15,6 +15,7 @@ must be renamed here too).
 
 from __future__ import annotations
 
+import signal
 import sys
 import warnings
 from pathlib import Path
@@ -22,6 +23,12 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+# A test run started in the background of a non-interactive shell (`nohup pytest &`, some CI runners)
+# inherits SIGINT *ignored*; the Ctrl-C tests (tests/test_hardening.py) need Python's default handler in
+# this process and in the subprocesses it starts (an ignored signal stays ignored across exec).
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 # node ids (see the module docstring); keep them sorted by file
 SLOW: tuple[str, ...] = (
