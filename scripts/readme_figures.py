@@ -134,7 +134,9 @@ def _how(key: str) -> str:
         return "counted rows (`run_checks`), deterministic: `tests/test_readme.py` compares them"
     if key.startswith("time"):
         return "wall clock, fresh interpreter, median of runs (machine-dependent)"
-    return "wall clock of one run (machine-dependent)"
+    if key == "tests slow count":
+        return "`python -m pytest --collect-only -m slow` (the list is in `tests/conftest.py`)"
+    return "wall clock and CPU time of one run (machine-dependent)"
 
 
 def table(values: dict[str, str]) -> str:
