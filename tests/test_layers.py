@@ -33,6 +33,7 @@ LAYERS: dict[str, int] = {
     #   simulation, estimation, drawing, symbolic derivation and code generation, other robots, CLI plumbing
     "dvrk": 5, "params": 5, "urdf": 5, "_pin": 5, "check": 5, "mjcf": 5, "mujoco": 5, "simulate": 5,
     "estimate": 5, "draw": 5, "identify": 5, "codegen": 5, "symbolic": 5, "robots": 5, "dh_fit": 5,
+    "compensation": 5, "sim_result": 5,
     "_cli": 5,
     # 6 the package facade and the one entry point
     "__init__": 6, "__main__": 6,

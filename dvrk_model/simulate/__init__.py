@@ -59,9 +59,8 @@ joint does no work, so the balance above holds (measured: relative residual ~1e-
 this way: the adaptive step then shrinks around each discontinuity.
 
 Backends (``backend=``, :data:`BACKENDS`): the names of :data:`dvrk_model.backends.BACKENDS`
-(``"auto"``, ``"generated"``, ``"newton-euler"``: ``PSM(backend=...)`` copies of the plant),
-``"pinocchio"`` (the URDF of :mod:`dvrk_model.urdf` read with mimic joints,
-:class:`PinocchioDynamics`) and ``"mujoco"`` (the MJCF of :mod:`dvrk_model.mjcf` in MuJoCo,
+(``"auto"``, ``"compiled"``, ``"generated"``, ``"newton-euler"``, ``"pinocchio"``: ``PSM(backend=...)``
+copies of the plant, one registry, :mod:`dvrk_model.evaluators`) and ``"mujoco"`` (the MJCF of :mod:`dvrk_model.mjcf` in MuJoCo,
 when that module provides ``simulate_mujoco``; else a ``ValueError`` says it is needed).
 
 Joint-limit violations are found with the solver's event location (exact crossing times)
@@ -85,7 +84,7 @@ The package: :mod:`~dvrk_model.simulate.common` (names and constants), :mod:`~dv
 
 from ..sim_result import LimitViolation, SimulationResult, result_from_samples
 from .common import BACKENDS, CONTROLLERS, MAX_TRANSITIONS, METHODS, N, _ONE_SIDED, STICK_TOL  # noqa: F401
-from .backends import BackendUnavailable, Dynamics, dynamics_backend, _mujoco_simulator, PinocchioDynamics, _zeros  # noqa: F401
+from .backends import BackendUnavailable, Dynamics, dynamics_backend, _mujoco_simulator, _zeros  # noqa: F401
 from .controllers import ComputedTorque, Controller, DEFAULT_KD, DEFAULT_KP, _gain, GravityCompensation, PD_GAINS, PDGravity, _per_joint, Quintic, Sinusoid, _static_load, _times, Trajectory, ZeroTorque  # noqa: F401
 from .integrate import _check_positive, _check_stiffness, _checked_controller, _ClosedLoop, _integrate, _Piecewise, _position_violations, _Run, _sampled_result, _segment, _sides, simulate, STIFFNESS_SPEED, STIFFNESS_STEP  # noqa: F401
 from .plot import _label, plot_result, _SUBSCRIPTS  # noqa: F401
@@ -99,7 +98,6 @@ __all__ = [
     "Dynamics",
     "BackendUnavailable",
     "dynamics_backend",
-    "PinocchioDynamics",
     "Controller",
     "ZeroTorque",
     "GravityCompensation",
