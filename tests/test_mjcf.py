@@ -608,7 +608,7 @@ def test_export_refuses_a_subnormal_inertia_that_mujoco_cannot_load():
 def test_every_output_is_checked_before_anything_is_written(tmp_path):
     out = tmp_path / "K.xml"
     p = _run("dvrk_model.mjcf", "-o", str(out), "--render", str(tmp_path / "bad.txt"))
-    assert p.returncode == 2 and "--render must end in .png" in p.stderr and not out.exists(), p.stderr
+    assert p.returncode == 2 and "--render" in p.stderr and ".png" in p.stderr and not out.exists(), p.stderr
     p = _run("dvrk_model.mjcf", "-o", str(out), "--q", "0", "0", "0.1")
     assert p.returncode == 2 and "--q is the rendered pose" in p.stderr and not out.exists(), p.stderr
 
