@@ -64,7 +64,8 @@ import numpy as np
 from ._cli import OneLineParser, add_arm_arguments, arm_from_args, nonneg_int
 from ._parse import check_mjcf_size
 from ._validate import quote
-from ._report import CheckRow, all_passed, backend_line, format_table, rows_to_json
+from ._build import backend_line
+from ._report import CheckRow, all_passed, format_table, rows_to_json
 from .arm import Geometry
 from .model import BODY_SETS
 from .psm import PSM, Actuation

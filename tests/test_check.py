@@ -762,7 +762,7 @@ def _fake_distribution(monkeypatch, site: Path, files: list[str]):
 def test_a_source_tree_shadowing_an_installed_build_is_named(tmp_path, monkeypatch):
     """Issue 23: ``pip install . && python -m dvrk_model.check`` from the repository root imported
     ./dvrk_model (no extension) instead of the installed, compiled copy, and only said "not built"."""
-    from dvrk_model import _report
+    from dvrk_model import _build as _report
 
     source, site = tmp_path / "src" / "dvrk_model", tmp_path / "site"
     (source / "generated").mkdir(parents=True)
@@ -782,7 +782,7 @@ def test_a_source_tree_shadowing_an_installed_build_is_named(tmp_path, monkeypat
 
 
 def test_backend_line_says_exactly_that_the_source_tree_shadows_the_build(tmp_path, monkeypatch):
-    from dvrk_model import _report
+    from dvrk_model import _build as _report
 
     monkeypatch.setenv("DVRK_MODEL_NO_EXTENSION", "1")          # the dynamics run on the numpy path here
     monkeypatch.setattr(_report, "shadowed_build", lambda package_dir=None: "/site/dvrk_model")

@@ -20,7 +20,7 @@ PACKAGE = Path(__file__).resolve().parent.parent / "dvrk_model"
 #: layer of each module (prefix match on the dotted name below ``dvrk_model``; the longest prefix wins)
 LAYERS: dict[str, int] = {
     # 0 foundation: input checks, SE(3) helpers, limits, I/O, report rows (numpy and stdlib only)
-    "_validate": 0, "se3": 0, "_limits": 0, "_io": 0, "_parse": 0, "_report": 0,
+    "_validate": 0, "se3": 0, "_limits": 0, "_io": 0, "_parse": 0, "_report": 0, "_signals": 0,
     # 1 the arm description (data): arms, bodies, actuation terms, inertials and parameter sets
     "arm": 1, "model": 1, "actuation": 1, "links": 1,
     # 2 algorithms: DH kinematics on a tree, Newton–Euler and its regressor, the B, C, g partition
@@ -33,7 +33,7 @@ LAYERS: dict[str, int] = {
     #   simulation, estimation, drawing, symbolic derivation and code generation, other robots, CLI plumbing
     "dvrk": 5, "params": 5, "urdf": 5, "_pin": 5, "check": 5, "mjcf": 5, "mujoco": 5, "simulate": 5,
     "estimate": 5, "draw": 5, "identify": 5, "codegen": 5, "symbolic": 5, "robots": 5, "dh_fit": 5,
-    "compensation": 5, "sim_result": 5,
+    "compensation": 5, "sim_result": 5, "_build": 5,
     "_cli": 5,
     # 6 the package facade and the one entry point
     "__init__": 6, "__main__": 6,
