@@ -465,7 +465,7 @@ def test_cli_excite(tmp_path):
 
 # ---- the identified default parameters (need the real recording, which is not in the repository) ----------
 RECORDING = Path(__file__).resolve().parents[2] / "shared" / "data" / "dvrk-psm-recording" / "one_results.csv"
-IDENTIFIED = Path(idf.__file__).resolve().parent / "data" / idf.IDENTIFIED_FILE
+IDENTIFIED = Path(idf.__file__).resolve().parent.parent / "data" / idf.IDENTIFIED_FILE
 TARGETS = np.array([0.070, 0.150, 0.175])       # issue 12: held-out e_j of a physically consistent fit
 REGENERATE_RTOL = 1e-6                          # the SDP re-solved on the same data (Clarabel's tolerance ~1e-8)
 

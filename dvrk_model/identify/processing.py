@@ -1,0 +1,211 @@
+"""Processing: filtering, differentiation, edge cut and the map to home coordinates."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from .. import dvrk
+from ._common import DEFAULT_CUTOFF, DEFAULT_EDGE, DEFAULT_ORDER, MIN_SPAN, RATE_RTOL
+from .recordings import Recording
+
+
+@dataclass(frozen=True)
+class Processing:
+    """How a recording becomes samples for the regressor (SPEC §13; defaults: WPI-AIM's).
+
+    ``order``: Butterworth order (applied forwards and backwards, so the magnitude response is
+    squared and the phase zero); ``cutoff`` [Hz]: its −3 dB frequency (one pass); ``cutoff=None``
+    disables filtering. ``edge``: samples dropped at each end after filtering and differentiation.
+    ``velocity``: ``"measured"`` (the q̇ columns) or ``"differentiated"`` (4-point central
+    difference of the filtered q, then filtered); a recording without q̇ is always differentiated.
+    ``tool``: the dVRK tool whose length sets the insertion offset (:func:`dvrk_model.dvrk.joints_from_dvrk`).
+    ``regressor_filter`` (parallel filtering): the regressor's columns, and the efforts a model
+    predicts, are computed at every recorded sample and passed through the same filter as the
+    measured efforts before the edge cut, so that the fitted equation ``filter(τ) = filter(Ȳ) π``
+    holds exactly for the model — a filtered τ has the Coulomb steps of ``sign(q̇)`` smoothed out,
+    which ``Ȳ`` of the filtered states does not. False: WPI-AIM's processing (``Ȳ`` of the
+    filtered states, unfiltered).
+    """
+
+    order: int = DEFAULT_ORDER
+    cutoff: float | None = DEFAULT_CUTOFF
+    edge: int = DEFAULT_EDGE
+    velocity: str = "measured"
+    tool: str = dvrk.DEFAULT_TOOL
+    regressor_filter: bool = True
+
+    def __post_init__(self) -> None:
+        if isinstance(self.order, bool) or not isinstance(self.order, (int, np.integer)) or not 1 <= self.order <= 12:
+            raise ValueError(f"Processing.order must be an integer in 1…12; got {self.order!r}")
+        if self.cutoff is not None and not (math.isfinite(self.cutoff) and self.cutoff > 0):
+            raise ValueError(f"Processing.cutoff must be a finite frequency > 0 Hz (or None); got {self.cutoff!r}")
+        if isinstance(self.edge, bool) or not isinstance(self.edge, (int, np.integer)) or self.edge < 2:
+            raise ValueError(f"Processing.edge must be an integer ≥ 2 (the differences need 2 samples each "
+                             f"side); got {self.edge!r}")
+        if self.velocity not in ("measured", "differentiated"):
+            raise ValueError(f"Processing.velocity must be 'measured' or 'differentiated'; got {self.velocity!r}")
+        dvrk.tool_length_of(self.tool)
+
+    def describe(self) -> str:
+        filt = ("no filter" if self.cutoff is None else
+                f"zero-phase Butterworth low-pass, order {self.order}, {self.cutoff:g} Hz, forwards and backwards")
+        par = ("; regressor and predicted efforts filtered like τ (parallel filtering)"
+               if self.regressor_filter and self.cutoff is not None else "")
+        return (f"{filt}; q̇ {self.velocity}; q̈ by the 4-point central difference of q̇, then the same filter"
+                f"{par}; {self.edge} samples dropped at each end; tool {self.tool}")
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"order": int(self.order), "cutoff_hz": "none" if self.cutoff is None else self.cutoff,
+                "edge": int(self.edge),
+                "velocity": self.velocity, "tool": self.tool, "regressor_filter": bool(self.regressor_filter)}
+
+
+@dataclass(frozen=True, eq=False)
+class Samples:
+    """Processed samples in home coordinates: ``qbar``, ``qbar_d``, ``qbar_dd``, ``tau`` (M, 3)
+    (``tau`` None without efforts); ``index`` (M,) the recording's sample of each; ``rate`` [Hz];
+    ``n_recorded`` the recording's length; ``noise_bandwidth`` κ ∈ (0, 1] the filter's
+    noise-equivalent bandwidth as a fraction of Nyquist (white noise of variance s² leaves it
+    with variance κ s²; 1 without filter). With parallel filtering (``Processing.regressor_filter``),
+    ``states`` holds the filtered (q̄, q̄̇, q̄̈) at every recorded sample (N, 3) and ``filter`` the
+    filter's (order, cutoff): :meth:`through_filter` then applies it to quantities computed from them."""
+
+    qbar: np.ndarray
+    qbar_d: np.ndarray
+    qbar_dd: np.ndarray
+    tau: np.ndarray | None
+    index: np.ndarray
+    rate: float
+    n_recorded: int
+    noise_bandwidth: float = 1.0
+    states: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    filter: tuple[int, float] | None = None
+
+    @property
+    def n(self) -> int:
+        return len(self.qbar)
+
+    def through_filter(self, fn: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]) -> np.ndarray:
+        """``fn(q̄, q̄̇, q̄̈)`` (…, k…) at the samples: with parallel filtering, evaluated at every recorded
+        sample, filtered along time like τ, then taken at the samples; else at the samples directly."""
+        if self.states is None or self.filter is None:
+            return fn(self.qbar, self.qbar_d, self.qbar_dd)
+        full = fn(*self.states)
+        flat = filter_signal(full.reshape(len(full), -1), self.rate, *self.filter)
+        return flat.reshape(full.shape)[self.index]
+
+    def subset(self, mask: Any) -> Samples:
+        """The samples where ``mask`` (a boolean array or index array over the M samples) selects."""
+        sel = np.arange(self.n)[mask]
+        return replace(self, qbar=self.qbar[sel], qbar_d=self.qbar_d[sel], qbar_dd=self.qbar_dd[sel],
+                       tau=None if self.tau is None else self.tau[sel], index=self.index[sel])
+
+
+def _butter(order: int, cutoff: float, rate: float) -> tuple[np.ndarray, np.ndarray]:
+    from scipy.signal import butter
+
+    if not cutoff < rate / 2:
+        raise ValueError(f"the filter cutoff {cutoff:g} Hz must be below the Nyquist frequency {rate / 2:g} Hz "
+                         f"of the {rate:g} Hz recording")
+    b, a = butter(order, cutoff, fs=rate)
+    return b, a
+
+
+def filter_signal(x: np.ndarray, rate: float, order: int = DEFAULT_ORDER, cutoff: float | None = DEFAULT_CUTOFF
+                  ) -> np.ndarray:
+    """Zero-phase Butterworth low-pass of the columns of ``x`` (N, k) sampled at ``rate`` [Hz]:
+    ``scipy.signal.filtfilt(b, a, x, axis=0)`` with ``b, a = butter(order, cutoff, fs=rate)``."""
+    if cutoff is None:
+        return np.array(x, dtype=float)
+    from scipy.signal import filtfilt
+
+    b, a = _butter(order, cutoff, rate)
+    return filtfilt(b, a, np.asarray(x, dtype=float), axis=0)
+
+
+def noise_bandwidth(rate: float, order: int = DEFAULT_ORDER, cutoff: float | None = DEFAULT_CUTOFF) -> float:
+    """κ = (1/π) ∫₀^π |H(e^{iω})|⁴ dω of the forwards-backwards filter (1 without filter): the
+    fraction of a white noise's variance that :func:`filter_signal` keeps."""
+    if cutoff is None:
+        return 1.0
+    from scipy.signal import freqz
+
+    b, a = _butter(order, cutoff, rate)
+    w, h = freqz(b, a, worN=1 << 16)
+    return float(np.trapezoid(np.abs(h) ** 4, w) / np.pi) if hasattr(np, "trapezoid") else \
+        float(np.trapz(np.abs(h) ** 4, w) / np.pi)
+
+
+def central_difference(x: np.ndarray, rate: float) -> np.ndarray:
+    """d x / d t of the columns of ``x`` (N, k) at ``rate`` [Hz] by the 4-point central difference
+    ``(−x[i+2] + 8 x[i+1] − 8 x[i−1] + x[i−2]) / (12 h)`` (error O(h⁴)); the two samples at
+    each end use the 2-point central and one-sided differences (they fall in the edge cut)."""
+    x = np.asarray(x, dtype=float)
+    h = 1.0 / rate
+    d = np.empty_like(x)
+    d[2:-2] = (-x[4:] + 8 * x[3:-1] - 8 * x[1:-3] + x[:-4]) / (12 * h)
+    d[1] = (x[2] - x[0]) / (2 * h)
+    d[-2] = (x[-1] - x[-3]) / (2 * h)
+    d[0] = (x[1] - x[0]) / h
+    d[-1] = (x[-1] - x[-2]) / h
+    return d
+
+
+def implied_rate(q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+    """Per joint, the rate [Hz] at which the sample differences of ``q`` best match ``qd``:
+    ``argmin_r ‖r Δq − q̇‖`` with Δq the central difference per sample (NaN for a joint at rest)."""
+    dq = np.gradient(np.asarray(q, dtype=float), axis=0)
+    den = np.sum(dq * dq, axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(den > 0, np.sum(dq * qd, axis=0) / den, np.nan)
+
+
+def check_rate(rec: Recording) -> None:
+    """ValueError if the recording's velocities contradict its rate (the differences of q imply
+    another rate, by more than :data:`RATE_RTOL`, on every moving joint)."""
+    if rec.qd is None or rec.n < 5:
+        return
+    moving = np.ptp(rec.q, axis=0) >= MIN_SPAN
+    if not np.any(moving):
+        return
+    r = implied_rate(rec.q, rec.qd)[moving]
+    if np.all(np.abs(r - rec.rate) > RATE_RTOL * rec.rate):
+        raise ValueError(f"{rec.source}: the rate {rec.rate:g} Hz does not match the data: the velocity columns "
+                         f"are the derivative of the positions at {np.median(r):.4g} Hz "
+                         f"(per moving joint: {', '.join(f'{x:.4g}' for x in r)}); pass the right --rate")
+
+
+def process(rec: Recording, options: Processing | None = None, *, check: bool = True) -> Samples:
+    """Filter, differentiate, cut the edges and map to home coordinates (see :class:`Processing`).
+
+    Returns the :class:`Samples` for recording indices ``edge … N − 1 − edge``. Raises
+    ``ValueError`` if fewer than ``2 edge + 1`` samples are recorded, or (``check``) if the
+    velocity columns contradict the rate (:func:`check_rate`).
+    """
+    opt = Processing() if options is None else options
+    need = 2 * opt.edge + 1
+    if rec.n < need:
+        raise ValueError(f"{rec.source}: {rec.n} samples is too few: processing drops {opt.edge} at each end, "
+                         f"so it needs at least {need} (and many more to fit)")
+    if check:
+        check_rate(rec)
+    f = lambda x: filter_signal(x, rec.rate, opt.order, opt.cutoff)
+    q = f(rec.q)
+    if rec.qd is None or opt.velocity == "differentiated":
+        qd = f(central_difference(q, rec.rate))
+    else:
+        qd = f(rec.qd)
+    qdd = f(central_difference(qd, rec.rate))
+    tau = None if rec.tau is None else f(rec.tau)
+    keep = np.arange(opt.edge, rec.n - opt.edge)
+    full = dvrk.joints_from_dvrk(q, qd, qdd, tool=opt.tool)
+    tau_bar = None if tau is None else dvrk.efforts_from_dvrk(tau[keep])
+    parallel = opt.regressor_filter and opt.cutoff is not None
+    return Samples(full[0][keep], full[1][keep], full[2][keep], tau_bar, keep, rec.rate, rec.n,
+                   noise_bandwidth(rec.rate, opt.order, opt.cutoff),
+                   states=full if parallel else None, filter=(opt.order, opt.cutoff) if parallel else None)

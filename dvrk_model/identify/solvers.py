@@ -1,0 +1,254 @@
+"""Solvers: OLS, WLS and the physically consistent SDP fit of the base parameters."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..links import pseudo_inertia
+from ..model import ACTUATED, N_ACTUATED, UNITS
+from ..newton_euler import N_BODY_PARAMETERS
+from ..psm import ACTUATION_TERMS, PSM
+from ._common import (
+    _warn, COND_WARN, DATA_COND_MAX, METHODS, MIN_SAMPLES_PER_PARAMETER, MIN_SPAN, PSEUDO_INERTIA_EPS,
+    SDP_REGULARIZATION)
+from .base import base_parameters, BaseParameters, parameter_columns
+from .processing import Samples
+
+
+def regressor_rows(arm: PSM, samples: Samples) -> np.ndarray:
+    """The arm's regressor stacked over the samples (3 M, p), sample-major (row 3 i + j: joint j);
+    filtered like τ with parallel filtering (:meth:`Samples.through_filter`)."""
+    Y = samples.through_filter(arm.regressor)
+    return Y.reshape(-1, Y.shape[-1])
+
+
+def relative_errors(tau: np.ndarray, tau_hat: np.ndarray) -> np.ndarray:
+    """``e_j = ‖τ_j − τ̂_j‖₂ / ‖τ_j‖₂`` per joint (3,) over the samples (M, 3) (NaN rows ignored)."""
+    tau, tau_hat = np.asarray(tau, dtype=float), np.asarray(tau_hat, dtype=float)
+    ok = np.all(np.isfinite(tau) & np.isfinite(tau_hat), axis=-1)
+    return np.linalg.norm(tau[ok] - tau_hat[ok], axis=0) / np.linalg.norm(tau[ok], axis=0)
+
+
+@dataclass(frozen=True, eq=False)
+class Fit:
+    """The result of :func:`identify`.
+
+    ``method`` one of :data:`METHODS`; ``base`` the :class:`BaseParameters`; ``beta`` (r,) and
+    ``std`` (r,) the base parameters and their standard deviations (for ``sdp``: ``E π̂`` and the
+    WLS standard deviations of the same data); ``parameters`` (p,) a full physically consistent
+    parameter vector (``sdp``; None for ``ols``/``wls``); ``sigma`` (3,) the per-joint noise level
+    of the residual (N·m, N·m, N; of the unfiltered-equivalent noise, see :func:`identify`);
+    ``errors`` (3,) the relative error per joint on the fitted samples; ``cond`` the condition
+    number of the (weighted) base regressor; ``rank`` its numerical rank on the data;
+    ``solve_time`` [s] of the estimator (the SDP's solve alone for ``sdp``); ``n_samples``;
+    ``solver`` a description.
+    """
+
+    method: str
+    base: BaseParameters
+    beta: np.ndarray
+    std: np.ndarray
+    parameters: np.ndarray | None
+    sigma: np.ndarray
+    errors: np.ndarray
+    cond: float
+    rank: int
+    solve_time: float
+    n_samples: int
+    solver: str = ""
+    weights: np.ndarray = field(default_factory=lambda: np.ones(N_ACTUATED))
+
+    def predict(self, arm: PSM, samples: Samples) -> np.ndarray:
+        """Efforts τ̄ (M, 3) of the fitted model at the samples (home coordinates)."""
+        return (regressor_rows(arm, samples)[:, self.base.independent] @ self.beta).reshape(-1, N_ACTUATED)
+
+    def arm(self, arm: PSM) -> PSM:
+        """``arm`` with the identified parameters (``sdp`` only: standard parameters are needed)."""
+        if self.parameters is None:
+            raise ValueError(f"a {self.method} fit identifies base parameters only; use method='sdp' for a "
+                             "physically consistent full parameter set")
+        return arm.with_parameters(self.parameters)
+
+
+def _check_excitation(arm: PSM, samples: Samples, Wb: np.ndarray, base: BaseParameters) -> tuple[int, float]:
+    """Rank and condition number of the data's base regressor; ValueError if a joint does not move
+    or the data cannot identify every base parameter; a warning if it is badly conditioned."""
+    span = np.ptp(samples.qbar, axis=0)
+    still = [f"{ACTUATED[j]} (spans {span[j]:.3g} {UNITS[j]})" for j in range(N_ACTUATED) if span[j] < MIN_SPAN]
+    if still:
+        raise ValueError(f"the trajectory does not excite the arm: joint {', '.join(still)} does not move; a fit needs "
+                         "every joint moving (e.g. `python -m dvrk_model.identify excite`)")
+    s = np.linalg.svd(Wb, compute_uv=False)
+    rank = int(np.sum(s > s[0] / DATA_COND_MAX))
+    if rank < base.rank:
+        _, _, Vt = np.linalg.svd(Wb, full_matrices=False)
+        worst = [base.labels[i] for i in np.argsort(-np.abs(Vt[-1]))[:2]]
+        raise ValueError(f"the trajectory does not excite the arm: the data's base regressor has rank {rank} < "
+                         f"{base.rank} base parameters (unidentifiable, e.g. {'; '.join(worst)})")
+    cond = float(s[0] / s[-1])
+    if cond > COND_WARN:
+        _warn(f"the base regressor of the data is badly conditioned (cond {cond:.3g} > {COND_WARN:g}): "
+              "the base parameters are poorly determined; use a richer excitation")
+    return rank, cond
+
+
+def _ls(Wb: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    beta, *_ = np.linalg.lstsq(Wb, y, rcond=None)
+    return beta, y - Wb @ beta
+
+
+def translating_links(arm: PSM, samples: int = 16, seed: int = 0) -> list[int]:
+    """Bodies that translate with the parallelogram: revolute, their frame's rotation relative to the
+    yaw link's frame (frame 1) constant over q̄, and their z axis along the pitch axis z_1 — the
+    notes' ``pitch_bottom`` and the dVRK tree's ``pitch_top``. Found numerically from the frames."""
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(-1, 1, (samples, N_ACTUATED))
+    F = arm.body_frames(q)
+    R1 = F[:, 1, :3, :3]
+    out = []
+    for k, body in enumerate(arm.bodies[1:], start=1):
+        rel = np.swapaxes(R1, -1, -2) @ F[:, k + 1, :3, :3]
+        if body.joint == "R" and np.abs(rel - rel[0]).max() < 1e-12 and np.abs(rel[0][:, 2] - [0, 0, 1]).max() < 1e-12:
+            out.append(k)
+    return out
+
+
+def identify(arm: PSM, samples: Samples, method: str = "sdp", terms: Sequence[str] = ACTUATION_TERMS, *,
+             base: BaseParameters | None = None, eps: float = PSEUDO_INERTIA_EPS,
+             regularization: float = SDP_REGULARIZATION, prior: Any = None, solver: str = "CLARABEL",
+             symmetric_links: bool = True) -> Fit:
+    """Fit ``arm``'s parameters to processed samples (SPEC §13).
+
+    ``method``: ``"ols"`` ``β̂ = argmin ‖W_b β − τ‖²``; ``"wls"`` the same with the rows of joint j
+    weighted by ``1/σ_j``, σ_j the per-joint noise level of the OLS residual; ``"sdp"``
+    ``π̂ = argmin ‖Λ (W π − τ)‖² + λ ‖π − π_prior‖²`` (Λ the WLS weights) over the full parameter
+    vector π subject to every body's pseudo-inertia ``J_k(π) ⪰ eps 𝟙`` and Coulomb, viscous,
+    armature ≥ 0 (physically consistent; cvxpy with ``solver``). ``terms``: the actuation terms
+    fitted (the others are zero). ``prior``: parameters (p,) that the regularisation λ =
+    ``regularization`` pulls the unidentifiable directions toward (default ``arm.parameters``).
+    ``symmetric_links`` (sdp): the links that translate with the parallelogram
+    (:func:`translating_links`) have their centre of mass on their link line in the
+    parallelogram's plane (first moment ``my = 0`` in their DH frame), as straight symmetric links
+    do. That in-plane offset is one base parameter of its own (measured on the recording: a few
+    1e-4 kg·m, within its standard deviation), and without it the arm folds exactly into a
+    3-joint MuJoCo tree (:mod:`dvrk_model.mjcf`); ``False`` leaves it free.
+
+    Standard deviations: ``σ² (W_bᵀ W_b)⁻¹`` (weighted for wls/sdp), with σ² the residual variance
+    divided by the filter's noise bandwidth κ (:attr:`Samples.noise_bandwidth`): the filtered
+    residual of white noise keeps κ of its variance but the estimate's variance is that of the
+    unfiltered noise (W is smooth). Raises ``ValueError`` for samples without efforts, too few
+    samples, a joint that does not move or data that cannot identify every base parameter.
+    """
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
+    if samples.tau is None:
+        raise ValueError("the samples have no efforts (tau): a fit needs them")
+    bp = base_parameters(arm, terms) if base is None else base
+    if base is not None and not np.array_equal(base.columns, parameter_columns(arm, terms)):
+        raise ValueError(f"base was computed for other actuation terms than terms={list(terms)}")
+    need = MIN_SAMPLES_PER_PARAMETER * bp.rank
+    if samples.n < need:
+        raise ValueError(f"{samples.n} samples after processing is too few to fit {bp.rank} base parameters "
+                         f"(need ≥ {need}); record longer")
+    W = regressor_rows(arm, samples)
+    Wb = W[:, bp.independent]
+    y = samples.tau.reshape(-1)
+    m, r = Wb.shape
+    rank, cond = _check_excitation(arm, samples, Wb, bp)
+    kappa = samples.noise_bandwidth
+    t0 = time.perf_counter()
+    beta, res = _ls(Wb, y)
+    dof = m - r
+    sigma = np.sqrt(np.sum(res.reshape(-1, N_ACTUATED) ** 2, axis=0) / (dof / N_ACTUATED) / kappa)
+    weights = np.ones(N_ACTUATED)
+    if method in ("wls", "sdp"):
+        weights = 1.0 / np.where(sigma > 0, sigma, 1.0)
+        w = np.tile(weights, samples.n)
+        beta, res_w = _ls(Wb * w[:, None], y * w)
+        s2 = float(res_w @ res_w) / dof / kappa
+        cov = s2 * np.linalg.inv((Wb * w[:, None]).T @ (Wb * w[:, None]))
+        cond = float(np.linalg.cond(Wb * w[:, None]))
+    else:
+        cov = float(res @ res) / dof / kappa * np.linalg.inv(Wb.T @ Wb)
+    solve_time = time.perf_counter() - t0
+    std = np.sqrt(np.diag(cov))
+    params, desc = None, "numpy.linalg.lstsq"
+    if method == "sdp":
+        zero = [N_BODY_PARAMETERS * k + 2 for k in translating_links(arm)] if symmetric_links else []
+        params, solve_time, desc = _sdp(arm, bp, Wb, y, np.tile(weights, samples.n), terms, eps, regularization,
+                                        arm.parameters if prior is None else np.asarray(prior, dtype=float), solver,
+                                        zero)
+        beta = bp.beta(params)
+    tau_hat = (Wb @ beta).reshape(-1, N_ACTUATED)
+    return Fit(method, bp, beta, std, params, sigma, relative_errors(samples.tau, tau_hat), cond, rank,
+               solve_time, samples.n, desc, weights)
+
+
+def _need_cvxpy() -> Any:
+    from .._cli import require
+
+    cp = require("cvxpy", purpose="method 'sdp' (physically consistent identification)")
+    require("clarabel", purpose="method 'sdp' (its SDP solver)")
+    return cp
+
+
+#: pseudo-inertia J = Σ_i π_i B_i (the linear map of links.pseudo_inertia, one 4×4 per parameter)
+_PSEUDO_BASIS = np.array([pseudo_inertia(e) for e in np.eye(N_BODY_PARAMETERS)])
+
+
+def _sdp(arm: PSM, bp: BaseParameters, Wb: np.ndarray, y: np.ndarray, w: np.ndarray, terms: Sequence[str],
+         eps: float, lam: float, prior: np.ndarray, solver: str,
+         zero: Sequence[int] = ()) -> tuple[np.ndarray, float, str]:
+    """The physically consistent fit: see :func:`identify`. Returns (π̂, solve time, solver text)."""
+    cp = _need_cvxpy()
+    from scipy.linalg import qr
+
+    # ‖Λ (W_b E π − y)‖² = ‖R E π − Qᵀ Λ y‖² + const with Λ W_b = Q R: r rows instead of 3 M
+    Q, R = qr(Wb * w[:, None], mode="economic")
+    z = Q.T @ (y * w)
+    rows = len(y)
+    p = len(arm.parameters)
+    pi = cp.Variable(p)
+    nb = N_BODY_PARAMETERS * arm.n
+    cons = []
+    for k in range(arm.n):
+        seg = pi[N_BODY_PARAMETERS * k:N_BODY_PARAMETERS * (k + 1)]
+        J = sum(seg[i] * _PSEUDO_BASIS[i] for i in range(N_BODY_PARAMETERS))
+        cons.append(0.5 * (J + J.T) >> eps * np.eye(4))
+    for j in range(N_ACTUATED):
+        for t in ACTUATION_TERMS:
+            i = nb + len(ACTUATION_TERMS) * j + ACTUATION_TERMS.index(t)
+            if t not in terms:
+                cons.append(pi[i] == 0)
+            elif t != "offset":
+                cons.append(pi[i] >= 0)
+    cons += [pi[i] == 0 for i in zero]
+    objective = cp.sum_squares(R @ bp.E @ pi - z) / rows + lam * cp.sum_squares(pi - prior)
+    prob = cp.Problem(cp.Minimize(objective), cons)
+    try:
+        prob.solve(solver=solver)
+    except cp.error.SolverError as exc:
+        raise ValueError(f"the SDP solver {solver} failed: {exc}") from None
+    if prob.status not in ("optimal", "optimal_inaccurate") or pi.value is None:
+        raise ValueError(f"the SDP did not solve: status {prob.status}")
+    if prob.status == "optimal_inaccurate":
+        _warn("the SDP solver reports an inaccurate optimum")
+    stats = prob.solver_stats
+    out = np.array(pi.value, dtype=float)
+    # the solver's tolerance leaves ~1e-12 where a bound or an equality holds: make those exact
+    for j in range(N_ACTUATED):
+        for t in ACTUATION_TERMS:
+            i = nb + len(ACTUATION_TERMS) * j + ACTUATION_TERMS.index(t)
+            if t not in terms:
+                out[i] = 0.0
+            elif t != "offset":
+                out[i] = max(out[i], 0.0)
+    out[list(zero)] = 0.0
+    st = float(stats.solve_time) if stats.solve_time is not None else math.nan
+    return out, st, f"cvxpy {cp.__version__} + {solver}, {stats.num_iters} iterations, status {prob.status}"
