@@ -258,17 +258,26 @@ def _actuation(where: str, x: Any, base: Actuation) -> Actuation:
     if unknown:
         raise ParamsError(f"{where}: actuation.{unknown[0]}: unknown joint; the actuated joints are "
                           f"{', '.join(ACTUATED)}")
+    from .friction import DISSIPATIVE, EXTRA_TERMS
+
     values = {term: np.array(getattr(base, term), dtype=float) for term in ACTUATION_TERMS}
+    extra = {term: np.array(c, dtype=float) for term, c in base.extra.items()}
     for j, joint in enumerate(ACTUATED):
         if joint not in x:
             continue
-        table = _table(where, f"actuation.{joint}", x[joint], ACTUATION_TERMS)
+        table = _table(where, f"actuation.{joint}", x[joint], ACTUATION_TERMS + EXTRA_TERMS)
         for term, v in table.items():
             value = _number(where, f"actuation.{joint}.{term}", v)
-            if term in _NONNEGATIVE and value < 0:
+            if (term in _NONNEGATIVE or term in DISSIPATIVE) and value < 0:
                 raise ParamsError(f"{where}: actuation.{joint}.{term}: must be >= 0; got {value}")
-            values[term][j] = value
-    return Actuation(**values)
+            if term in EXTRA_TERMS:
+                extra.setdefault(term, np.zeros(len(ACTUATED)))[j] = value
+            else:
+                values[term][j] = value
+    try:
+        return Actuation(**values, extra=extra)
+    except ValueError as exc:
+        raise ParamsError(f"{where}: actuation: {exc}") from None
 
 
 def _provenance(where: str, key: str, x: Any) -> Mapping[str, Any]:
@@ -416,7 +425,8 @@ def dumps(arm: PSM, description: str | None = None, provenance: Mapping[str, Any
         lines += [
             "",
             f"[actuation.{joint}]    # coulomb, offset {f}; viscous {f}·s/{m}; armature {inertia}",
-        ] + [f"{term} = {_t(getattr(act, term)[j])}" for term in ACTUATION_TERMS]
+        ] + [f"{term} = {_t(getattr(act, term)[j])}" for term in ACTUATION_TERMS] + [
+            f"{term} = {_t(c[j])}    # friction term (dvrk_model.friction)" for term, c in act.extra.items()]
     if provenance:
         lines += _provenance_lines("provenance", provenance)
     return "\n".join(lines) + "\n"

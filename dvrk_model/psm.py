@@ -35,6 +35,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ._validate import SCALE_MAX, as_finite_scalar, as_float_array, as_scale, batch_shape, finite_result
+from . import friction as _friction
 from .dh import Chain, DHRow, Tree, frame_jacobian
 from .dynamics import TreeModel
 from .links import IDENTIFIED_FILE, PARAMETER_SETS, LinkInertial, default_links, identified_defaults, is_physical
@@ -146,14 +147,20 @@ class Actuation:
     ``coulomb`` and ``offset`` N·m, N·m, N; ``viscous`` N·m·s/rad, N·m·s/rad, N·s/m;
     ``armature`` kg·m², kg·m², kg. ``coulomb``, ``viscous``, ``armature`` ≥ 0. Zero by default.
     ``sign(0) = 0``: at exactly zero velocity the Coulomb term is zero (no stiction model).
+    ``extra``: optional friction terms beyond these (:data:`dvrk_model.friction.EXTRA_TERMS`, name →
+    coefficients (3,), e.g. ``{"coulomb_smooth": ..., "drag": ...}``), added by
+    :meth:`PSM.actuator_forces`; they are not in :attr:`parameters` (:func:`dvrk_model.friction.columns`
+    gives their regressor columns).
     """
 
     coulomb: np.ndarray = field(default_factory=lambda: np.zeros(N_ACTUATED))
     viscous: np.ndarray = field(default_factory=lambda: np.zeros(N_ACTUATED))
     offset: np.ndarray = field(default_factory=lambda: np.zeros(N_ACTUATED))
     armature: np.ndarray = field(default_factory=lambda: np.zeros(N_ACTUATED))
+    extra: Any = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "extra", _friction_extra(self.extra, self.viscous))
         for name in ACTUATION_TERMS:
             arr = as_float_array(f"Actuation.{name}", getattr(self, name), (N_ACTUATED,), max_abs=SCALE_MAX).copy()
             if name != "offset" and np.any(arr < 0):
@@ -185,8 +192,42 @@ class Actuation:
         return self.coulomb * np.sign(qbar_d) + self.viscous * qbar_d + self.offset
 
     def dissipation(self, qbar_d: np.ndarray) -> np.ndarray:
-        """Power that Coulomb and viscous friction take out of the arm, ``Σ (f_c |q̄̇| + f_v q̄̇²)`` [W] (...,)."""
-        return np.sum(self.coulomb * np.abs(qbar_d) + self.viscous * qbar_d**2, axis=-1)
+        """Power that Coulomb and viscous friction take out of the arm, ``Σ (f_c |q̄̇| + f_v q̄̇²)`` [W] (...,)
+        (and the velocity-only extra terms: ``coulomb_smooth``, ``viscous_positive``, ``drag``, ``stribeck``)."""
+        out = np.sum(self.coulomb * np.abs(qbar_d) + self.viscous * qbar_d**2, axis=-1)
+        vel = {t: c for t, c in self.extra.items() if t in _VELOCITY_TERMS}
+        return out + _friction.extra_dissipation(vel, np.zeros_like(qbar_d), qbar_d) if vel else out
+
+    def extra_forces(self, qbar: np.ndarray, qbar_d: np.ndarray) -> np.ndarray:
+        """The forces (..., 3) of the :attr:`extra` friction terms (zero without them)."""
+        return _friction.extra_forces(self.extra, qbar, qbar_d)
+
+
+_VELOCITY_TERMS = ("coulomb_smooth", "viscous_positive", "drag", "stribeck")
+
+
+def _friction_extra(extra: Any, viscous: np.ndarray) -> Any:
+    """Validated read-only ``{term: coefficients (3,)}`` of extra friction terms (zeros dropped)."""
+    from types import MappingProxyType
+
+    if not hasattr(extra, "items"):
+        raise ValueError(f"Actuation.extra must be a mapping of friction term names to (3,) coefficients; "
+                         f"got {type(extra).__name__}")
+    out = {}
+    for name, value in extra.items():
+        if name not in _friction.EXTRA_TERMS:
+            raise ValueError(f"Actuation.extra: friction term must be one of {', '.join(_friction.EXTRA_TERMS)}; "
+                             f"got {name!r}")
+        arr = as_float_array(f"Actuation.extra[{name!r}]", value, (N_ACTUATED,), max_abs=SCALE_MAX).copy()
+        low = -viscous if name == "viscous_positive" else 0.0 if name in _friction.DISSIPATIVE else -np.inf
+        if np.any(arr < low):
+            j = int(np.flatnonzero(arr < low)[0])
+            raise ValueError(f"Actuation.extra[{name!r}][{j}] ({ACTUATED[j]}) must be >= "
+                             f"{'-viscous' if name == 'viscous_positive' else 0}; got {arr[j]}")
+        if np.any(arr):
+            arr.flags.writeable = False
+            out[name] = arr
+    return MappingProxyType(out)
 
 
 def actuation_regressor(qbar_d: np.ndarray, qbar_dd: np.ndarray) -> np.ndarray:
@@ -400,7 +441,11 @@ class PSM:
             raise ValueError(f"parameters: bodies {bad} are not physically consistent (pseudo-inertia must be "
                              "positive definite: m > 0, inertia about the CoM positive definite, triangle inequality)")
         links = tuple(LinkInertial.from_parameters(pi[k], b.name) for k, b in enumerate(self.bodies))
-        return self._replace(links=links, actuation=Actuation.from_parameters(p[nb:]))
+        act = Actuation.from_parameters(p[nb:])
+        if self.actuation.extra:
+            from dataclasses import replace as _dc_replace
+            act = _dc_replace(act, extra=self.actuation.extra)
+        return self._replace(links=links, actuation=act)
 
     # ---- kinematics -------------------------------------------------------------------------
     def _qbar(self, qbar: Any, name: str = "qbar") -> np.ndarray:
@@ -509,8 +554,13 @@ class PSM:
         return self._call("regressor", qbar, qbar_d, qbar_dd)
 
     def actuator_forces(self, qbar: Any, qbar_d: Any, qbar_dd: Any) -> np.ndarray:
-        """What the motors supply (..., 3): ``τ̄ + I_a q̄̈ + f_c sign(q̄̇) + f_v q̄̇ + f_o`` (N·m, N·m, N)."""
-        return self._call("actuator_forces", qbar, qbar_d, qbar_dd)
+        """What the motors supply (..., 3): ``τ̄ + I_a q̄̈ + f_c sign(q̄̇) + f_v q̄̇ + f_o`` (N·m, N·m, N),
+        plus the :attr:`Actuation.extra` friction terms if any."""
+        out = self._call("actuator_forces", qbar, qbar_d, qbar_dd)
+        if self.actuation.extra:
+            s = self._states(qbar=qbar, qbar_d=qbar_d)
+            out = out + self.actuation.extra_forces(s["qbar"], s["qbar_d"])
+        return out
 
     def forward_dynamics(self, qbar: Any, qbar_d: Any, tau: Any) -> np.ndarray:
         """Accelerations (..., 3) that the actuator forces ``tau`` (..., 3) produce: the inverse of
@@ -519,6 +569,9 @@ class PSM:
         Friction is evaluated at the given velocity, with ``sign(0) = 0`` (no stiction: at exactly
         zero velocity the Coulomb term is zero).
         """
+        if self.actuation.extra:
+            s = self._states(qbar=qbar, qbar_d=qbar_d, tau=tau)
+            tau = s["tau"] - self.actuation.extra_forces(s["qbar"], s["qbar_d"])
         return self._call("forward_dynamics", qbar, qbar_d, tau)
 
     def potential_energy(self, qbar: Any) -> np.ndarray:

@@ -19,6 +19,8 @@ CSV_COLUMNS = (CSV_TIME,) + CSV_Q + CSV_QD + CSV_TAU
 
 DEFAULT_ORDER = 6                # Butterworth order (applied forwards and backwards: zero phase)
 DEFAULT_CUTOFF = 5.4             # Hz
+#: Raw |τ_yaw| or |τ_pitch| above this is saturated [N·m] (the Classic PSM's current limit is 3.316 N·m).
+SATURATION = 3.2
 DEFAULT_EDGE = 200               # samples dropped at each end after filtering
 #: Relative tolerance of the rank decision: |R_ii| ≤ RANK_RTOL · |R_00| in the pivoted QR of the
 #: regressor stacked over random states. Measured on the notes' chain and the dVRK tree, with and

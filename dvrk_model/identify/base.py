@@ -9,7 +9,8 @@ from typing import Any
 
 import numpy as np
 
-from ..model import N_ACTUATED
+from .. import friction
+from ..model import ACTUATED, N_ACTUATED
 from ..newton_euler import N_BODY_PARAMETERS
 from ..psm import ACTUATION_TERMS, PSM
 from ._common import BASE_SEED, BASE_STATES, K_ZERO, RANK_RTOL
@@ -44,6 +45,7 @@ class BaseParameters:
     rank: int
     tolerance: float
     gap: float
+    extra: tuple[str, ...] = ()
 
     def beta(self, parameters: Any) -> np.ndarray:
         """The base parameters ``E π`` (r,) of a full parameter vector (p,)."""
@@ -72,15 +74,55 @@ def structural_states(arm: PSM, n: int = BASE_STATES, seed: int = BASE_SEED
     return q, rng.uniform(-1, 1, (n, N_ACTUATED)), rng.uniform(-1, 1, (n, N_ACTUATED))
 
 
+def split_terms(terms: Sequence[str]) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """``terms`` (names of :data:`dvrk_model.friction.TERMS`) → (the package's actuation terms among them,
+    the extra friction terms among them), each in :data:`~dvrk_model.friction.TERMS` order."""
+    terms = friction.model_terms(list(terms))
+    return (tuple(t for t in ACTUATION_TERMS if t in terms), tuple(t for t in friction.EXTRA_TERMS if t in terms))
+
+
+def extended_names(arm: PSM, extra: Sequence[str] = ()) -> tuple[str, ...]:
+    """The names of the extended parameter vector: ``arm.parameter_names``, then ``joint.term`` of the
+    ``extra`` friction terms, joint-major (as :func:`dvrk_model.friction.columns`)."""
+    return arm.parameter_names + tuple(f"{j}.{t}" for j in ACTUATED for t in extra)
+
+
+def extended_parameters(arm: PSM, extra: Sequence[str] = ()) -> np.ndarray:
+    """``arm.parameters`` followed by its coefficients of the ``extra`` terms (zero where it has none)."""
+    zero = np.zeros(N_ACTUATED)
+    ex = [arm.actuation.extra.get(t, zero)[j] for j in range(N_ACTUATED) for t in extra]
+    return np.concatenate([arm.parameters, np.array(ex, dtype=float)])
+
+
+def extended_regressor(arm: PSM, extra: Sequence[str], qbar: np.ndarray, qbar_d: np.ndarray,
+                       qbar_dd: np.ndarray) -> np.ndarray:
+    """``[Ȳ, friction columns of extra]`` (..., 3, p + 3 k): ``@ extended_parameters`` gives the forces."""
+    Y = arm.regressor(qbar, qbar_d, qbar_dd)
+    if not extra:
+        return Y
+    return np.concatenate([Y, friction.columns(extra, qbar, qbar_d, qbar_dd)], axis=-1)
+
+
+def with_extended(arm: PSM, parameters: Any, extra: Sequence[str] = ()) -> PSM:
+    """``arm`` with an extended parameter vector (see :func:`extended_names`): its extra friction
+    terms are exactly ``extra`` (the arm's others are dropped)."""
+    from dataclasses import replace
+
+    p = np.asarray(parameters, dtype=float)
+    n = len(arm.parameters)
+    out = arm.with_parameters(p[:n])
+    ex = p[n:].reshape(N_ACTUATED, len(extra)) if extra else np.zeros((N_ACTUATED, 0))
+    return out._replace(actuation=replace(out.actuation, extra={t: ex[:, i] for i, t in enumerate(extra)}))
+
+
 def parameter_columns(arm: PSM, terms: Sequence[str] = ACTUATION_TERMS) -> np.ndarray:
-    """Indices into ``arm.parameters`` of the bodies' parameters and the actuation ``terms``
-    (a subset of :data:`~dvrk_model.psm.ACTUATION_TERMS`) of every actuated joint."""
-    bad = [t for t in terms if t not in ACTUATION_TERMS]
-    if bad:
-        raise ValueError(f"terms must be a subset of {ACTUATION_TERMS}; got {list(terms)}")
+    """Indices into the extended parameter vector (:func:`extended_names`) of the bodies' parameters,
+    the package's actuation ``terms`` and the extra friction terms among ``terms`` of every joint."""
+    basic, extra = split_terms(terms)
     nb = N_BODY_PARAMETERS * arm.n
-    extra = [nb + len(ACTUATION_TERMS) * j + ACTUATION_TERMS.index(t) for j in range(N_ACTUATED) for t in terms]
-    return np.array(list(range(nb)) + sorted(extra), dtype=int)
+    cols = [nb + len(ACTUATION_TERMS) * j + ACTUATION_TERMS.index(t) for j in range(N_ACTUATED) for t in basic]
+    p = len(arm.parameters)
+    return np.array(list(range(nb)) + sorted(cols) + list(range(p, p + N_ACTUATED * len(extra))), dtype=int)
 
 
 def base_parameters(arm: PSM, terms: Sequence[str] = ACTUATION_TERMS, *, n_states: int = BASE_STATES,
@@ -95,9 +137,11 @@ def base_parameters(arm: PSM, terms: Sequence[str] = ACTUATION_TERMS, *, n_state
     """
     from scipy.linalg import qr, solve_triangular
 
+    _, extra = split_terms(terms)
     cols = parameter_columns(arm, terms)
     q, qd, qdd = structural_states(arm, n_states, seed)
-    W = arm.regressor(q, qd, qdd).reshape(-1, len(arm.parameters))[:, cols]
+    Y = extended_regressor(arm, extra, q, qd, qdd)
+    W = Y.reshape(-1, Y.shape[-1])[:, cols]
     if W.shape[0] < W.shape[1]:
         raise ValueError(f"n_states must give at least as many rows as parameters ({W.shape[1]}); got {n_states}")
     _, R, piv = qr(W, mode="economic", pivoting=True)
@@ -113,13 +157,13 @@ def base_parameters(arm: PSM, terms: Sequence[str] = ACTUATION_TERMS, *, n_state
     # order the base parameters as the parameters (readable), the combinations with them
     order = np.argsort(ind)
     ind, K = ind[order], K[order]
-    p = len(arm.parameters)
+    p = Y.shape[-1]
     E = np.zeros((r, p))
     E[np.arange(r), ind] = 1.0
     E[:, dep] = K
-    names = arm.parameter_names
+    names = extended_names(arm, extra)
     labels = []
     for i in range(r):
         coefs = [(int(ind[i]), 1.0)] + [(int(dep[k]), float(K[i, k])) for k in np.flatnonzero(K[i])]
         labels.append(_label(names, coefs))
-    return BaseParameters(names, cols, ind, dep, K, E, tuple(labels), r, float(tol), gap)
+    return BaseParameters(names, cols, ind, dep, K, E, tuple(labels), r, float(tol), gap, extra)

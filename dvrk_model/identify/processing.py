@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from .. import dvrk
-from ._common import DEFAULT_CUTOFF, DEFAULT_EDGE, DEFAULT_ORDER, MIN_SPAN, RATE_RTOL
+from ._common import DEFAULT_CUTOFF, DEFAULT_EDGE, DEFAULT_ORDER, MIN_SPAN, RATE_RTOL, SATURATION
 from .recordings import Recording
 
 
@@ -38,8 +38,15 @@ class Processing:
     velocity: str = "measured"
     tool: str = dvrk.DEFAULT_TOOL
     regressor_filter: bool = True
+    #: |τ| on yaw or pitch above this [N·m] is saturated (current limit): such samples are left out
+    #: of a fit and of the scores (None: keep all). Stale rows (a row equal to the one before, a
+    #: repeated read) are replaced by the interpolation of their neighbours before filtering and
+    #: left out likewise.
+    saturation: float | None = SATURATION
 
     def __post_init__(self) -> None:
+        if self.saturation is not None and not (math.isfinite(self.saturation) and self.saturation > 0):
+            raise ValueError(f"Processing.saturation must be a finite effort > 0 N·m (or None); got {self.saturation!r}")
         if isinstance(self.order, bool) or not isinstance(self.order, (int, np.integer)) or not 1 <= self.order <= 12:
             raise ValueError(f"Processing.order must be an integer in 1…12; got {self.order!r}")
         if self.cutoff is not None and not (math.isfinite(self.cutoff) and self.cutoff > 0):
@@ -56,13 +63,16 @@ class Processing:
                 f"zero-phase Butterworth low-pass, order {self.order}, {self.cutoff:g} Hz, forwards and backwards")
         par = ("; regressor and predicted efforts filtered like τ (parallel filtering)"
                if self.regressor_filter and self.cutoff is not None else "")
+        sat = ("" if self.saturation is None else
+               f"; samples with |τ_yaw| or |τ_pitch| > {self.saturation:g} N·m (saturated) and stale rows left out")
         return (f"{filt}; q̇ {self.velocity}; q̈ by the 4-point central difference of q̇, then the same filter"
-                f"{par}; {self.edge} samples dropped at each end; tool {self.tool}")
+                f"{par}; {self.edge} samples dropped at each end{sat}; tool {self.tool}")
 
     def as_dict(self) -> dict[str, Any]:
         return {"order": int(self.order), "cutoff_hz": "none" if self.cutoff is None else self.cutoff,
                 "edge": int(self.edge),
-                "velocity": self.velocity, "tool": self.tool, "regressor_filter": bool(self.regressor_filter)}
+                "velocity": self.velocity, "tool": self.tool, "regressor_filter": bool(self.regressor_filter),
+                "saturation_nm": "none" if self.saturation is None else float(self.saturation)}
 
 
 @dataclass(frozen=True, eq=False)
@@ -85,6 +95,15 @@ class Samples:
     noise_bandwidth: float = 1.0
     states: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
     filter: tuple[int, float] | None = None
+    #: (M,) False where the sample is stale or saturated (left out of fits and scores); None: all usable
+    usable: np.ndarray | None = None
+    #: how many of the M samples are stale rows / saturated
+    n_stale: int = 0
+    n_saturated: int = 0
+
+    def usable_only(self) -> Samples:
+        """The samples without the stale and saturated ones."""
+        return self if self.usable is None or bool(np.all(self.usable)) else self.subset(self.usable)
 
     @property
     def n(self) -> int:
@@ -103,7 +122,8 @@ class Samples:
         """The samples where ``mask`` (a boolean array or index array over the M samples) selects."""
         sel = np.arange(self.n)[mask]
         return replace(self, qbar=self.qbar[sel], qbar_d=self.qbar_d[sel], qbar_dd=self.qbar_dd[sel],
-                       tau=None if self.tau is None else self.tau[sel], index=self.index[sel])
+                       tau=None if self.tau is None else self.tau[sel], index=self.index[sel],
+                       usable=None if self.usable is None else self.usable[sel])
 
 
 def _butter(order: int, cutoff: float, rate: float) -> tuple[np.ndarray, np.ndarray]:
@@ -192,20 +212,51 @@ def process(rec: Recording, options: Processing | None = None, *, check: bool = 
     if rec.n < need:
         raise ValueError(f"{rec.source}: {rec.n} samples is too few: processing drops {opt.edge} at each end, "
                          f"so it needs at least {need} (and many more to fit)")
+    stale = stale_rows(rec)
+    rq, rqd, rtau = (None if x is None else _interpolate(x, stale) for x in (rec.q, rec.qd, rec.tau))
+    assert rq is not None
     if check:
-        check_rate(rec)
+        check_rate(replace(rec, q=rq, qd=rqd, tau=rtau) if np.any(stale) else rec)
     f = lambda x: filter_signal(x, rec.rate, opt.order, opt.cutoff)
-    q = f(rec.q)
-    if rec.qd is None or opt.velocity == "differentiated":
+    q = f(rq)
+    if rqd is None or opt.velocity == "differentiated":
         qd = f(central_difference(q, rec.rate))
     else:
-        qd = f(rec.qd)
+        qd = f(rqd)
     qdd = f(central_difference(qd, rec.rate))
-    tau = None if rec.tau is None else f(rec.tau)
+    tau = None if rtau is None else f(rtau)
     keep = np.arange(opt.edge, rec.n - opt.edge)
     full = dvrk.joints_from_dvrk(q, qd, qdd, tool=opt.tool)
     tau_bar = None if tau is None else dvrk.efforts_from_dvrk(tau[keep])
     parallel = opt.regressor_filter and opt.cutoff is not None
+    sat = saturated_rows(rec, opt.saturation)
+    usable = ~(stale | sat)[keep]
     return Samples(full[0][keep], full[1][keep], full[2][keep], tau_bar, keep, rec.rate, rec.n,
                    noise_bandwidth(rec.rate, opt.order, opt.cutoff),
-                   states=full if parallel else None, filter=(opt.order, opt.cutoff) if parallel else None)
+                   states=full if parallel else None, filter=(opt.order, opt.cutoff) if parallel else None,
+                   usable=usable, n_stale=int(np.sum(stale[keep])), n_saturated=int(np.sum(sat[keep])))
+
+
+def stale_rows(rec: Recording) -> np.ndarray:
+    """(N,) True where a row repeats the one before in every column (a stale read of the controller)."""
+    cols = [x for x in (rec.q, rec.qd, rec.tau) if x is not None]
+    data = np.hstack(cols)
+    out = np.zeros(rec.n, dtype=bool)
+    out[1:] = np.all(data[1:] == data[:-1], axis=1)
+    return out
+
+
+def saturated_rows(rec: Recording, limit: float | None = SATURATION) -> np.ndarray:
+    """(N,) True where the raw |τ_yaw| or |τ_pitch| exceeds ``limit`` [N·m] (all False without efforts or limit)."""
+    if rec.tau is None or limit is None:
+        return np.zeros(rec.n, dtype=bool)
+    return np.any(np.abs(rec.tau[:, :2]) > limit, axis=1)
+
+
+def _interpolate(x: np.ndarray, bad: np.ndarray) -> np.ndarray:
+    """``x`` (N, k) with the rows where ``bad`` replaced by linear interpolation of the good ones."""
+    if not np.any(bad):
+        return x
+    good = np.flatnonzero(~bad)
+    t = np.arange(len(x))
+    return np.stack([np.interp(t, good, x[good, j]) for j in range(x.shape[1])], axis=1)

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import friction
 from ..links import pseudo_inertia
 from ..model import ACTUATED, N_ACTUATED, UNITS
 from ..newton_euler import N_BODY_PARAMETERS
@@ -17,14 +18,17 @@ from ..psm import ACTUATION_TERMS, PSM
 from ._common import (
     _warn, COND_WARN, DATA_COND_MAX, METHODS, MIN_SAMPLES_PER_PARAMETER, MIN_SPAN, PSEUDO_INERTIA_EPS,
     SDP_REGULARIZATION)
-from .base import base_parameters, BaseParameters, parameter_columns
+from .base import (
+    base_parameters, BaseParameters, extended_parameters, extended_regressor, parameter_columns, split_terms,
+    with_extended)
 from .processing import Samples
 
 
-def regressor_rows(arm: PSM, samples: Samples) -> np.ndarray:
+def regressor_rows(arm: PSM, samples: Samples, extra: Sequence[str] = ()) -> np.ndarray:
     """The arm's regressor stacked over the samples (3 M, p), sample-major (row 3 i + j: joint j);
-    filtered like τ with parallel filtering (:meth:`Samples.through_filter`)."""
-    Y = samples.through_filter(arm.regressor)
+    filtered like τ with parallel filtering (:meth:`Samples.through_filter`); with the columns of the
+    ``extra`` friction terms appended (:func:`~dvrk_model.identify.base.extended_regressor`)."""
+    Y = samples.through_filter(lambda q, v, a: extended_regressor(arm, extra, q, v, a))
     return Y.reshape(-1, Y.shape[-1])
 
 
@@ -66,14 +70,15 @@ class Fit:
 
     def predict(self, arm: PSM, samples: Samples) -> np.ndarray:
         """Efforts τ̄ (M, 3) of the fitted model at the samples (home coordinates)."""
-        return (regressor_rows(arm, samples)[:, self.base.independent] @ self.beta).reshape(-1, N_ACTUATED)
+        return (regressor_rows(arm, samples, self.base.extra)[:, self.base.independent] @ self.beta
+                ).reshape(-1, N_ACTUATED)
 
     def arm(self, arm: PSM) -> PSM:
         """``arm`` with the identified parameters (``sdp`` only: standard parameters are needed)."""
         if self.parameters is None:
             raise ValueError(f"a {self.method} fit identifies base parameters only; use method='sdp' for a "
                              "physically consistent full parameter set")
-        return arm.with_parameters(self.parameters)
+        return with_extended(arm, self.parameters, self.base.extra)
 
 
 def _check_excitation(arm: PSM, samples: Samples, Wb: np.ndarray, base: BaseParameters) -> tuple[int, float]:
@@ -149,6 +154,7 @@ def identify(arm: PSM, samples: Samples, method: str = "sdp", terms: Sequence[st
         raise ValueError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
     if samples.tau is None:
         raise ValueError("the samples have no efforts (tau): a fit needs them")
+    samples = samples.usable_only()       # stale and saturated samples are left out
     bp = base_parameters(arm, terms) if base is None else base
     if base is not None and not np.array_equal(base.columns, parameter_columns(arm, terms)):
         raise ValueError(f"base was computed for other actuation terms than terms={list(terms)}")
@@ -156,7 +162,7 @@ def identify(arm: PSM, samples: Samples, method: str = "sdp", terms: Sequence[st
     if samples.n < need:
         raise ValueError(f"{samples.n} samples after processing is too few to fit {bp.rank} base parameters "
                          f"(need ≥ {need}); record longer")
-    W = regressor_rows(arm, samples)
+    W = regressor_rows(arm, samples, bp.extra)
     Wb = W[:, bp.independent]
     y = samples.tau.reshape(-1)
     m, r = Wb.shape
@@ -182,7 +188,8 @@ def identify(arm: PSM, samples: Samples, method: str = "sdp", terms: Sequence[st
     if method == "sdp":
         zero = [N_BODY_PARAMETERS * k + 2 for k in translating_links(arm)] if symmetric_links else []
         params, solve_time, desc = _sdp(arm, bp, Wb, y, np.tile(weights, samples.n), terms, eps, regularization,
-                                        arm.parameters if prior is None else np.asarray(prior, dtype=float), solver,
+                                        extended_parameters(arm, bp.extra) if prior is None
+                                        else np.asarray(prior, dtype=float), solver,
                                         zero)
         beta = bp.beta(params)
     tau_hat = (Wb @ beta).reshape(-1, N_ACTUATED)
@@ -202,10 +209,37 @@ def _need_cvxpy() -> Any:
 _PSEUDO_BASIS = np.array([pseudo_inertia(e) for e in np.eye(N_BODY_PARAMETERS)])
 
 
+def _bounds(arm: PSM, bp: BaseParameters, terms: Sequence[str]) -> tuple[list[int], list[int], list[tuple[int, int]]]:
+    """Indices into the extended parameters: (held at zero, ≥ 0, (i, k) with π_i + π_k ≥ 0)."""
+    basic, extra = split_terms(terms)
+    nb = N_BODY_PARAMETERS * arm.n
+    p = len(arm.parameters)
+    zero, nonneg, pair = [], [], []
+    for j in range(N_ACTUATED):
+        for t in ACTUATION_TERMS:
+            i = nb + len(ACTUATION_TERMS) * j + ACTUATION_TERMS.index(t)
+            if t not in basic:
+                zero.append(i)
+            elif t in friction.DISSIPATIVE:
+                nonneg.append(i)
+        for k, t in enumerate(bp.extra):
+            i = p + len(bp.extra) * j + k
+            if t in friction.DISSIPATIVE:
+                nonneg.append(i)
+            elif t == "viscous_positive":       # the viscous coefficient for q̄̇ > 0 is viscous + this ≥ 0
+                pair.append((i, nb + len(ACTUATION_TERMS) * j + ACTUATION_TERMS.index("viscous")))
+    return zero, nonneg, pair
+
+
 def _sdp(arm: PSM, bp: BaseParameters, Wb: np.ndarray, y: np.ndarray, w: np.ndarray, terms: Sequence[str],
          eps: float, lam: float, prior: np.ndarray, solver: str,
          zero: Sequence[int] = ()) -> tuple[np.ndarray, float, str]:
-    """The physically consistent fit: see :func:`identify`. Returns (π̂, solve time, solver text)."""
+    """The physically consistent fit: see :func:`identify`. Returns (π̂, solve time, solver text).
+
+    π is the extended parameter vector (:func:`~dvrk_model.identify.base.extended_names`). If the
+    solver fails, the same problem is solved again scaled to unit objective at the prior (a clean,
+    noise-free recording has a tiny optimum that Clarabel's absolute tolerances can miss), then
+    with SCS if it is installed; the error says what to do if all fail."""
     cp = _need_cvxpy()
     from scipy.linalg import qr
 
@@ -213,42 +247,47 @@ def _sdp(arm: PSM, bp: BaseParameters, Wb: np.ndarray, y: np.ndarray, w: np.ndar
     Q, R = qr(Wb * w[:, None], mode="economic")
     z = Q.T @ (y * w)
     rows = len(y)
-    p = len(arm.parameters)
+    p = bp.E.shape[1]
+    if len(prior) != p:
+        raise ValueError(f"prior must have {p} parameters (the extended parameter vector); got {len(prior)}")
     pi = cp.Variable(p)
-    nb = N_BODY_PARAMETERS * arm.n
     cons = []
     for k in range(arm.n):
         seg = pi[N_BODY_PARAMETERS * k:N_BODY_PARAMETERS * (k + 1)]
         J = sum(seg[i] * _PSEUDO_BASIS[i] for i in range(N_BODY_PARAMETERS))
         cons.append(0.5 * (J + J.T) >> eps * np.eye(4))
-    for j in range(N_ACTUATED):
-        for t in ACTUATION_TERMS:
-            i = nb + len(ACTUATION_TERMS) * j + ACTUATION_TERMS.index(t)
-            if t not in terms:
-                cons.append(pi[i] == 0)
-            elif t != "offset":
-                cons.append(pi[i] >= 0)
-    cons += [pi[i] == 0 for i in zero]
-    objective = cp.sum_squares(R @ bp.E @ pi - z) / rows + lam * cp.sum_squares(pi - prior)
-    prob = cp.Problem(cp.Minimize(objective), cons)
-    try:
-        prob.solve(solver=solver)
-    except cp.error.SolverError as exc:
-        raise ValueError(f"the SDP solver {solver} failed: {exc}") from None
-    if prob.status not in ("optimal", "optimal_inaccurate") or pi.value is None:
-        raise ValueError(f"the SDP did not solve: status {prob.status}")
+    held, nonneg, pair = _bounds(arm, bp, terms)
+    held = sorted(set(held) | set(zero))
+    cons += [pi[i] == 0 for i in held] + [pi[i] >= 0 for i in nonneg] + [pi[i] + pi[k] >= 0 for i, k in pair]
+    data = cp.sum_squares(R @ bp.E @ pi - z) / rows
+    reg = lam * cp.sum_squares(pi - prior)
+    at_prior = float(np.sum((R @ bp.E @ prior - z) ** 2) / rows)
+    attempts = [(solver, 1.0), (solver, 1.0 / max(at_prior, 1e-300))]
+    if "SCS" in cp.installed_solvers() and solver != "SCS":
+        attempts.append(("SCS", 1.0 / max(at_prior, 1e-300)))
+    prob, used, errors = None, solver, []
+    for name, scale in attempts:
+        prob = cp.Problem(cp.Minimize(scale * (data + reg)), cons)
+        try:
+            prob.solve(solver=name)
+        except cp.error.SolverError as exc:
+            errors.append(f"{name}: {str(exc).splitlines()[0] if str(exc) else 'failed'}")
+            continue
+        if prob.status in ("optimal", "optimal_inaccurate") and pi.value is not None:
+            used = name
+            break
+        errors.append(f"{name}: status {prob.status}")
+    else:
+        raise ValueError(f"the SDP did not solve ({'; '.join(errors)}); use --method wls (base parameters only) "
+                         "or check the recording (a constant or tiny effort signal?)")
     if prob.status == "optimal_inaccurate":
         _warn("the SDP solver reports an inaccurate optimum")
     stats = prob.solver_stats
     out = np.array(pi.value, dtype=float)
     # the solver's tolerance leaves ~1e-12 where a bound or an equality holds: make those exact
-    for j in range(N_ACTUATED):
-        for t in ACTUATION_TERMS:
-            i = nb + len(ACTUATION_TERMS) * j + ACTUATION_TERMS.index(t)
-            if t not in terms:
-                out[i] = 0.0
-            elif t != "offset":
-                out[i] = max(out[i], 0.0)
-    out[list(zero)] = 0.0
+    out[held] = 0.0
+    out[nonneg] = np.maximum(out[nonneg], 0.0)
+    for i, k in pair:
+        out[i] = max(out[i], -out[k])
     st = float(stats.solve_time) if stats.solve_time is not None else math.nan
-    return out, st, f"cvxpy {cp.__version__} + {solver}, {stats.num_iters} iterations, status {prob.status}"
+    return out, st, f"cvxpy {cp.__version__} + {used}, {stats.num_iters} iterations, status {prob.status}"

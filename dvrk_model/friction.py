@@ -1,0 +1,149 @@
+"""Friction laws of the actuated joints as named terms, each linear in its coefficient (SPEC §13).
+
+Every term is ``coefficient_j · φ(q̄_j, q̄̇_j, q̄̈_j)`` per actuated joint j, in home coordinates
+(yaw rad, pitch rad, insertion m; efforts N·m, N·m, N). The four terms of
+:data:`dvrk_model.psm.ACTUATION_TERMS` (``coulomb`` sign(q̄̇), ``viscous`` q̄̇, ``offset`` 1,
+``armature`` q̄̈) are the package's parameters; the others (:data:`EXTRA_TERMS`) are optional,
+carried by :attr:`dvrk_model.Actuation.extra` and parameter files as ``yaw.coulomb_smooth`` …:
+
+=====================  ============================================  ===========  ============
+term                   φ                                             constraint   unit of coef.
+=====================  ============================================  ===========  ============
+``coulomb_smooth``     ``tanh(q̄̇ / v_s)``, v_s = :data:`SMOOTH_SCALE`  ≥ 0          N·m (N)
+``viscous_positive``   ``max(q̄̇, 0)``: asymmetric viscous              ≥ −viscous   N·m·s/rad
+``drag``               ``q̄̇ |q̄̇|``: velocity-squared                     ≥ 0          N·m·s²/rad²
+``stribeck``           ``sign(q̄̇) exp(−(q̄̇ / v_St)²)``, :data:`STRIBECK_SCALE`  ≥ 0   N·m (N)
+``spring``             ``q̄``: position-proportional (spring-like)       free         N·m/rad (N/m)
+``spring_quadratic``   ``q̄²``                                          free         N·m/rad²
+``coulomb_position``   ``q̄ sign(q̄̇)``: Coulomb growing with position    free         N·m/rad (N/m)
+=====================  ============================================  ===========  ============
+
+With ``viscous_positive`` the viscous coefficient is ``viscous + viscous_positive`` for q̄̇ > 0
+and ``viscous`` for q̄̇ < 0 (both ≥ 0). Friction models (:data:`MODELS`) are named sets of terms.
+This module imports numpy only (the arm-description layer).
+
+>>> import numpy as np
+>>> f = extra_forces({"drag": np.array([1.0, 0.0, 0.0])}, np.zeros(3), np.array([-2.0, 1.0, 1.0]))
+>>> f.tolist()
+[-4.0, 0.0, 0.0]
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+__all__ = ["BASIC_TERMS", "DISSIPATIVE", "EXTRA_TERMS", "MODELS", "SMOOTH_SCALE", "STRIBECK_SCALE", "TERMS",
+           "DEFAULT_MODEL", "basis", "columns", "extra_dissipation", "extra_forces", "model_terms"]
+
+#: The package's four actuation terms (the layout of ``PSM.parameters``), in that order.
+BASIC_TERMS = ("coulomb", "viscous", "offset", "armature")
+#: Optional terms beyond them (functions of q̄ and q̄̇ only: no acceleration term among them).
+EXTRA_TERMS = ("coulomb_smooth", "viscous_positive", "drag", "stribeck", "spring", "spring_quadratic",
+               "coulomb_position")
+TERMS = BASIC_TERMS + EXTRA_TERMS
+#: Velocity scale v_s of ``coulomb_smooth`` per joint (rad/s, rad/s, m/s): tanh reaches 0.96 at 2 v_s.
+SMOOTH_SCALE = np.array([0.02, 0.02, 0.005])
+#: Velocity scale of the Stribeck term per joint (rad/s, rad/s, m/s).
+STRIBECK_SCALE = np.array([0.05, 0.05, 0.01])
+#: Terms whose coefficient must be ≥ 0 (dissipative or inertial); ``viscous_positive`` ≥ −viscous.
+DISSIPATIVE = ("coulomb", "viscous", "armature", "coulomb_smooth", "drag", "stribeck")
+
+#: Named friction models: the terms of each (every joint gets the same terms).
+MODELS: dict[str, tuple[str, ...]] = {
+    "classic": ("coulomb", "viscous", "offset", "armature"),
+    "smooth": ("coulomb_smooth", "viscous", "offset", "armature"),
+    "drag": ("coulomb_smooth", "viscous", "drag", "offset", "armature"),
+    "stribeck": ("coulomb", "viscous", "stribeck", "offset", "armature"),
+    "spring": ("coulomb_smooth", "viscous", "offset", "spring", "armature"),
+    "rich": ("coulomb_smooth", "viscous", "drag", "offset", "spring", "armature"),
+    "asymmetric": ("coulomb_smooth", "viscous", "viscous_positive", "drag", "offset", "spring", "armature"),
+    "position": ("coulomb_smooth", "viscous", "viscous_positive", "drag", "offset", "spring", "spring_quadratic",
+                 "coulomb_position", "armature"),
+}
+#: The model ``identify fit``/``calibrate`` use unless told (``auto`` chooses among :data:`MODELS`).
+DEFAULT_MODEL = "auto"
+
+
+def model_terms(model: str | Sequence[str]) -> tuple[str, ...]:
+    """The terms (in :data:`TERMS` order) of a model name of :data:`MODELS`, or of a sequence / a
+    comma-separated string of term names ('none' or '' for no friction terms)."""
+    if isinstance(model, str):
+        if model in MODELS:
+            return MODELS[model]
+        names = [] if model.strip() in ("", "none") else [t.strip() for t in model.split(",")]
+    else:
+        names = list(model)
+    bad = [t for t in names if t not in TERMS]
+    if bad or len(set(names)) != len(names):
+        raise ValueError(f"friction model must be one of {', '.join(MODELS)} or a comma-separated list of distinct "
+                         f"terms of {', '.join(TERMS)}; got {model!r}")
+    return tuple(t for t in TERMS if t in names)
+
+
+def basis(term: str, qbar: Any, qbar_d: Any, qbar_dd: Any) -> np.ndarray:
+    """φ of ``term`` per joint (..., 3) at the state (each (..., 3), broadcast)."""
+    q, v, a = np.asarray(qbar, dtype=float), np.asarray(qbar_d, dtype=float), np.asarray(qbar_dd, dtype=float)
+    shape = np.broadcast_shapes(q.shape, v.shape, a.shape)
+    if term == "coulomb":
+        out = np.sign(v)
+    elif term == "viscous":
+        out = v
+    elif term == "offset":
+        out = np.ones(shape)
+    elif term == "armature":
+        out = a
+    elif term == "coulomb_smooth":
+        out = np.tanh(v / SMOOTH_SCALE)
+    elif term == "viscous_positive":
+        out = np.maximum(v, 0.0)
+    elif term == "drag":
+        out = v * np.abs(v)
+    elif term == "stribeck":
+        out = np.sign(v) * np.exp(-((v / STRIBECK_SCALE) ** 2))
+    elif term == "spring":
+        out = q
+    elif term == "spring_quadratic":
+        out = q * q
+    elif term == "coulomb_position":
+        out = q * np.sign(v)
+    else:
+        raise ValueError(f"friction term must be one of {', '.join(TERMS)}; got {term!r}")
+    return np.broadcast_to(out, shape)
+
+
+def columns(terms: Sequence[str], qbar: Any, qbar_d: Any, qbar_dd: Any) -> np.ndarray:
+    """Regressor columns (..., 3, 3 k) of k ``terms``: joint-major (column ``k j + i`` is term i of joint
+    j, as ``PSM.parameters`` orders the actuation), zero off the joint's own row."""
+    phi = np.stack([basis(t, qbar, qbar_d, qbar_dd) for t in terms], axis=-1) if terms else \
+        np.zeros(np.broadcast_shapes(np.shape(qbar), np.shape(qbar_d)) + (0,))
+    n, k = phi.shape[-2], phi.shape[-1]
+    out = np.zeros(phi.shape[:-2] + (n, n, k))
+    j = np.arange(n)
+    out[..., j, j, :] = phi
+    return out.reshape(phi.shape[:-2] + (n, n * k))
+
+
+def _check(extra: Mapping[str, Any]) -> None:
+    bad = [t for t in extra if t not in EXTRA_TERMS]
+    if bad:
+        raise ValueError(f"extra friction terms must be among {', '.join(EXTRA_TERMS)}; got {bad[0]!r}")
+
+
+def extra_forces(extra: Mapping[str, Any], qbar: Any, qbar_d: Any) -> np.ndarray:
+    """``Σ_t c_t φ_t(q̄, q̄̇)`` (..., 3) of the extra terms ``extra`` (name → coefficients (3,))."""
+    _check(extra)
+    q, v = np.asarray(qbar, dtype=float), np.asarray(qbar_d, dtype=float)
+    out = np.zeros(np.broadcast_shapes(q.shape, v.shape))
+    for t, c in extra.items():
+        out = out + np.asarray(c, dtype=float) * basis(t, q, v, 0.0 * v)
+    return out
+
+
+def extra_dissipation(extra: Mapping[str, Any], qbar: Any, qbar_d: Any) -> np.ndarray:
+    """Power [W] (...,) the extra terms take out of the arm, ``Σ_j q̄̇_j f_j`` of their forces
+    (the ``spring`` terms are conservative but are counted: it is the power at the joints)."""
+    v = np.asarray(qbar_d, dtype=float)
+    return np.sum(v * extra_forces(extra, qbar, v), axis=-1)
