@@ -66,21 +66,38 @@ from ._common import (
     BASE_SEED, BASE_STATES, COND_WARN, CSV_COLUMNS, CSV_Q, CSV_QD, CSV_TAU, CSV_TIME, DATA_COND_MAX, DEFAULT_CUTOFF,
     DEFAULT_EDGE, DEFAULT_ORDER, FORMATS, IDENTIFIED_FILE, K_ZERO, METHODS, MIN_SAMPLES_PER_PARAMETER, MIN_SPAN,
     PSEUDO_INERTIA_EPS, RANK_RTOL, RATE_RTOL, RECORDING_MAX_BYTES, SDP_REGULARIZATION, WPI_RATE,
-    IdentificationWarning)
-from .base import BaseParameters, base_parameters, parameter_columns, structural_states
-from .cli import PROG, main, write_report
+    SATURATION, IdentificationWarning)
+from .base import (
+    BaseParameters, base_parameters, extended_names, extended_parameters, extended_regressor, parameter_columns,
+    split_terms, structural_states, with_extended)
+from .calibrate import Calibration, calibrate
+from .frictions import CV_FOLDS, FrictionChoice, choose_friction, time_blocks
+from .cli import PROG, main
 from .excitation import (
     DEFAULT_BASE_FREQUENCY, DEFAULT_HARMONICS, DEFAULT_MARGIN, DEFAULT_MAX_ACCELERATION, DEFAULT_MAX_VELOCITY,
     DEFAULT_PERIODS, Excitation, ExcitationLimits, excitation_cond, fourier_trajectory, optimise_excitation,
     random_excitation, write_excitation)
 from .prediction import predict, predict_samples, write_prediction
 from .processing import (
-    Processing, Samples, central_difference, check_rate, filter_signal, implied_rate, noise_bandwidth, process)
+    Processing, Samples, central_difference, check_rate, filter_signal, implied_rate, noise_bandwidth, process,
+    saturated_rows, stale_rows)
 from .recordings import Recording, read_recording, write_recording
-from .report import fit_summary, fit_table, plot_excitation, plot_fit, provenance, save_identified
+from .report import (
+    abbreviate, fit_summary, fit_table, plot_excitation, plot_fit, provenance, save_identified, write_report)
 from .solvers import Fit, identify, regressor_rows, relative_errors, translating_links
+from .tilt import Tilt, fit_tilt, gravity_from_tilt
 
 __all__ = [
+    "CV_FOLDS",
+    "Calibration",
+    "FrictionChoice",
+    "Tilt",
+    "calibrate",
+    "choose_friction",
+    "fit_tilt",
+    "gravity_from_tilt",
+    "saturated_rows",
+    "stale_rows",
     "CSV_COLUMNS",
     "FORMATS",
     "METHODS",

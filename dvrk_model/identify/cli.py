@@ -1,54 +1,73 @@
-"""The command line ``python -m dvrk_model.identify {fit, predict, excite, calibrate}``."""
+"""The command line ``python -m dvrk_model.identify {fit, predict, excite, calibrate}``.
+
+``fit`` and ``calibrate`` take one or several recordings (``--data A --data B``, each processed on
+its own), choose the friction model by cross-validation unless told (``--friction auto``, the
+default), and write a parameter file whose provenance records the real command line, the friction
+model and its scores, the tilt if identified, and the stale and saturated samples left out.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import shlex
+import sys
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from .. import dvrk
-from .._io import atomic_write_text
+from .. import dvrk, friction
 from ..model import ACTUATED, N_ACTUATED
-from ..psm import ACTUATION_TERMS, PSM
+from ..psm import PSM
 from ._common import (
-    CSV_COLUMNS, CSV_TAU, DEFAULT_CUTOFF, DEFAULT_EDGE, DEFAULT_ORDER, FORMATS, IdentificationWarning, METHODS,
-    PSEUDO_INERTIA_EPS, SDP_REGULARIZATION, WPI_RATE)
-from .base import BaseParameters
+    CSV_COLUMNS, CSV_TAU, DEFAULT_CUTOFF, DEFAULT_EDGE, DEFAULT_ORDER, FORMATS, METHODS, PSEUDO_INERTIA_EPS,
+    SATURATION, SDP_REGULARIZATION, WPI_RATE, IdentificationWarning)
+from .base import extended_parameters
 from .excitation import (
     DEFAULT_BASE_FREQUENCY, DEFAULT_HARMONICS, DEFAULT_MARGIN, DEFAULT_MAX_ACCELERATION, DEFAULT_MAX_VELOCITY,
     DEFAULT_PERIODS, optimise_excitation, write_excitation)
+from .frictions import CV_FOLDS, FrictionChoice, choose_friction
 from .prediction import predict, predict_samples, write_prediction
-from .processing import filter_signal, process, Processing, Samples
-from .recordings import read_recording, Recording
-from .report import fit_summary, fit_table, plot_excitation, plot_fit, provenance, save_identified
-from .solvers import _sdp, Fit, identify, regressor_rows, relative_errors
-
+from .processing import Processing, Samples, filter_signal, process, saturated_rows, stale_rows
+from .recordings import Recording, read_recording
+from .report import fit_summary, fit_table, plot_excitation, plot_fit, provenance, save_identified, write_report
+from .solvers import Fit, _sdp, identify, regressor_rows, relative_errors
 
 PROG = "python -m dvrk_model.identify"
 
 
+def _friction_arg(text: str) -> str:
+    if text == "auto":
+        return text
+    try:
+        friction.model_terms(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"must be 'auto', {str(exc).split('must be ', 1)[1]}") from None
+    return text
+
+
 def _terms_arg(text: str) -> tuple[str, ...]:
-    if text.strip() in ("", "none"):
-        return ()
-    out = tuple(t.strip() for t in text.split(","))
-    bad = [t for t in out if t not in ACTUATION_TERMS]
-    if bad or len(set(out)) != len(out):
-        raise argparse.ArgumentTypeError(f"must be 'none' or a comma-separated subset of {','.join(ACTUATION_TERMS)}; "
-                                         f"got {text!r}")
-    return tuple(t for t in ACTUATION_TERMS if t in out)
+    try:
+        return friction.model_terms(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-def _add_data(p: argparse.ArgumentParser) -> None:
+def _add_data(p: argparse.ArgumentParser, several: bool = False) -> None:
     from .._cli import finite_float, nonneg_int, positive_float
 
-    p.add_argument("--data", required=True, metavar="FILE", help="the recording (dVRK conventions)")
+    if several:
+        p.add_argument("--data", required=True, metavar="FILE", action="append",
+                       help="a recording (dVRK conventions); repeat for several (each processed on its own)")
+    else:
+        p.add_argument("--data", required=True, metavar="FILE", help="the recording (dVRK conventions)")
     p.add_argument("--format", choices=FORMATS, default="wpi",
-                   help="wpi: no header, positions, velocities, efforts (3·k columns, e.g. 21), 200 Hz unless --rate; "
-                        f"csv: a header naming {', '.join(CSV_COLUMNS)} (default wpi)")
+                   help="wpi: no header, positions, velocities, efforts (3·k columns, e.g. 9 or 21), 200 Hz unless "
+                        f"--rate; csv: a header naming {', '.join(CSV_COLUMNS)} (default wpi)")
     p.add_argument("--rate", type=positive_float, default=None, metavar="HZ",
                    help="sampling rate (default: 200 Hz for wpi; the t column for csv)")
     p.add_argument("--order", type=nonneg_int, default=DEFAULT_ORDER,
@@ -59,6 +78,9 @@ def _add_data(p: argparse.ArgumentParser) -> None:
                    help=f"samples dropped at each end after filtering (default {DEFAULT_EDGE})")
     p.add_argument("--velocity", choices=("measured", "differentiated"), default="measured",
                    help="q̇ from the velocity columns or by differentiating q (default measured)")
+    p.add_argument("--saturation", type=finite_float, default=SATURATION, metavar="NM",
+                   help=f"samples with raw |τ_yaw| or |τ_pitch| above this are saturated and left out; 0 = keep all "
+                        f"(default {SATURATION:g} N·m)")
     p.add_argument("--tool", default=dvrk.DEFAULT_TOOL, help=f"dVRK tool (insertion offset; default {dvrk.DEFAULT_TOOL})")
     p.add_argument("--no-regressor-filter", dest="regressor_filter", action="store_false",
                    help="WPI-AIM's processing: the regressor (and predicted efforts) of the filtered states, not "
@@ -72,15 +94,30 @@ def _add_backend(p: argparse.ArgumentParser) -> None:
     p.add_argument("--backend", choices=BACKENDS, default="auto", help="dynamics backend (default auto)")
 
 
+def _add_model(p: argparse.ArgumentParser, default_friction: str = friction.DEFAULT_MODEL) -> None:
+    from .._cli import nonneg_int
+
+    p.add_argument("--friction", type=_friction_arg, default=default_friction, metavar="MODEL",
+                   help=f"friction model: auto (chosen by cross-validation over time blocks; default), one of "
+                        f"{', '.join(friction.MODELS)}, or a comma-separated list of terms of {', '.join(friction.TERMS)}")
+    p.add_argument("--terms", type=_terms_arg, default=None, help="the same as --friction with a list of terms (kept "
+                   "for old command lines)")
+    p.add_argument("--folds", type=nonneg_int, default=CV_FOLDS,
+                   help=f"time blocks of the cross-validations (default {CV_FOLDS})")
+    p.add_argument("--source", default="", help="where the recording comes from (recorded in the file's provenance)")
+    p.add_argument("--report", metavar="REPORT.md", help="write a Markdown report")
+    p.add_argument("--json", action="store_true", help="print the result as JSON instead of the table")
+
+
 def _parser() -> argparse.ArgumentParser:
     from .._cli import OneLineParser, finite_float, nonneg_int, positive_float
 
-    top = OneLineParser(prog=PROG, description="Identify the PSM's dynamics from a dVRK recording (SPEC §13): "
-                        "fit parameters, predict efforts, design an excitation trajectory.")
+    top = OneLineParser(prog=PROG, description="Identify the PSM's dynamics from dVRK recordings: fit parameters, "
+                        "calibrate a prior to a short recording, predict efforts, design an excitation trajectory.")
     sub = top.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
 
-    f = sub.add_parser("fit", help="fit the parameters to a recording and write a parameter file")
-    _add_data(f)
+    f = sub.add_parser("fit", help="fit the parameters to recordings and write a parameter file")
+    _add_data(f, several=True)
     f.add_argument("-o", "--output", required=True, metavar="PARAMS.toml", help="parameter file to write")
     f.add_argument("--method", choices=METHODS, default="sdp",
                    help="ols, wls (per-joint noise weights) or sdp (physically consistent; default). The file holds "
@@ -88,16 +125,21 @@ def _parser() -> argparse.ArgumentParser:
                         "nearest the least-squares fit in the data's metric (the sdp of the same residual)")
     f.add_argument("--bodies", choices=("dvrk", "notes"), default=None,
                    help="body tree fitted (default: that of --params, else dvrk)")
-    f.add_argument("--terms", type=_terms_arg, default=ACTUATION_TERMS,
-                   help=f"actuation terms fitted: 'none' or a subset of {','.join(ACTUATION_TERMS)} (default all)")
     f.add_argument("--params", metavar="FILE", help="start from this parameter file (geometry, g0, limits; its "
                    "parameters are the prior of the sdp); default: PSM() with the dVRK's gravity")
+    f.add_argument("--tilt", action="store_true", help="identify the mounting tilt (gravity's direction, two angles) too")
+    f.add_argument("--own-offsets", action="store_true", help="each recording after the first gets its own offsets")
     f.add_argument("--hold-out", type=nonneg_int, default=0, metavar="N",
-                   help="leave the last N processed samples out of the fit and report their error (default 0)")
-    f.add_argument("--source", default="", help="where the recording comes from (recorded in the file's provenance)")
-    f.add_argument("--report", metavar="REPORT.md", help="write a Markdown report")
+                   help="leave the last N processed samples (of the last recording) out of the fit and report their "
+                        "error (default 0)")
     f.add_argument("--plot", metavar="FIT.png", help="plot measured vs predicted efforts")
-    f.add_argument("--json", action="store_true", help="print the fit as JSON instead of the table")
+    _add_model(f)
+
+    c = sub.add_parser("calibrate", help="calibrate a prior parameter file to a short recording of a new arm")
+    _add_data(c, several=True)
+    c.add_argument("-o", "--output", required=True, metavar="PARAMS.toml", help="parameter file to write")
+    c.add_argument("--params", metavar="PRIOR.toml", help="the prior (default: PSM()'s identified parameters)")
+    _add_model(c)
 
     pr = sub.add_parser("predict", help="predict the efforts of a recorded motion")
     _add_data(pr)
@@ -135,7 +177,8 @@ def _parser() -> argparse.ArgumentParser:
 
 def _processing(args: argparse.Namespace) -> Processing:
     return Processing(order=args.order, cutoff=None if args.cutoff == 0 else args.cutoff, edge=args.edge,
-                      velocity=args.velocity, tool=args.tool, regressor_filter=args.regressor_filter)
+                      velocity=args.velocity, tool=args.tool, regressor_filter=args.regressor_filter,
+                      saturation=None if args.saturation == 0 else args.saturation)
 
 
 def _load(args: argparse.Namespace, bodies: str | None = None) -> PSM:
@@ -151,127 +194,256 @@ def _load(args: argparse.Namespace, bodies: str | None = None) -> PSM:
     return arm if args.backend == "auto" else arm.with_backend(args.backend)
 
 
-def _cmd_fit(args: argparse.Namespace) -> int:
+def _command_line(argv: Sequence[str] | None) -> str:
+    """The command as run (for the provenance)."""
+    words = list(sys.argv[1:] if argv is None else argv)
+    return f"{PROG} {shlex.join(words)}"
+
+
+def _check_outputs(args: argparse.Namespace, names: Sequence[str], inputs: Sequence[Any]) -> None:
+    """Every output path valid and distinct (from each other and the inputs) before anything is written."""
     from .._io import check_output_path
 
-    inputs = [args.data, args.params]
-    for out in (args.output, args.report, args.plot):
-        if out is not None:
-            check_output_path(out, inputs)
+    seen: dict[str, str] = {}
+    for name in names:
+        path = getattr(args, name, None)
+        if path is None:
+            continue
+        target = os.path.realpath(check_output_path(path, inputs))
+        flag = "-o" if name == "output" else f"--{name}"
+        if target in seen:
+            raise ValueError(f"{flag} {path!r} is the same file as {seen[target]}: give each output its own file")
+        seen[target] = f"{flag} {path!r}"
+
+
+def _progress(total: int, desc: str) -> Any:
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="step", leave=False, disable=None, file=sys.stderr)
+
+
+def _recordings(args: argparse.Namespace) -> tuple[list[Recording], list[Samples], Processing]:
     options = _processing(args)
-    rec = read_recording(args.data, args.format, args.rate)
-    if rec.tau is None:
-        raise ValueError(f"{args.data}: a fit needs the efforts ({', '.join(CSV_TAU)})")
+    recs = [read_recording(d, args.format, args.rate) for d in args.data]
+    for rec in recs:
+        if rec.tau is None:
+            raise ValueError(f"{rec.source}: a fit needs the efforts ({', '.join(CSV_TAU)})")
+    return recs, [process(r, options) for r in recs], options
+
+
+def _excluded(samples: Sequence[Samples]) -> dict[str, int]:
+    return {"stale_samples_left_out": int(sum(s.n_stale for s in samples)),
+            "saturated_samples_left_out": int(sum(s.n_saturated for s in samples))}
+
+
+def _friction(args: argparse.Namespace, arm: PSM, train: Sequence[Samples], bar: Any) -> tuple[tuple[str, ...],
+                                                                                             FrictionChoice | None]:
+    if args.terms is not None:
+        return args.terms, None
+    if args.friction != "auto":
+        return friction.model_terms(args.friction), None
+    choice = choose_friction(arm, train, folds=args.folds, progress=lambda m: bar.set_postfix_str(f"friction {m}"))
+    return choice.terms, choice
+
+
+def _cmd_fit(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
+    _check_outputs(args, ("output", "report", "plot"), [*args.data, args.params])
+    bar = _progress(5 + bool(args.tilt), "identify fit")
+    recs, samples, options = _recordings(args)
+    bar.update()
     if args.params is None:     # the dVRK's gravity (the recording's base frame), explicitly
         arm = PSM(bodies=args.bodies or "dvrk", g0=dvrk.g0_from_dvrk(), backend=args.backend)
     else:
         arm = _load(args, args.bodies)
     args.bodies = arm.body_set
-    samples = process(rec, options)
-    if args.hold_out >= samples.n:
-        raise ValueError(f"--hold-out {args.hold_out} leaves nothing to fit ({samples.n} processed samples)")
-    n_fit = samples.n - args.hold_out
-    train = samples.subset(slice(0, n_fit))
-    fit = identify(arm, train, args.method, args.terms)
+    last = samples[-1]
+    if args.hold_out >= last.n:
+        raise ValueError(f"--hold-out {args.hold_out} leaves nothing to fit ({last.n} processed samples in "
+                         f"{recs[-1].source})")
+    n_fit = last.n - args.hold_out
+    train = samples[:-1] + [last.subset(slice(0, n_fit))]
+    terms, choice = _friction(args, arm, train, bar)
+    bar.update()
+    tilt = None
+    if args.tilt:
+        from .tilt import fit_tilt
+
+        bar.set_postfix_str("tilt")
+        tilt = fit_tilt(arm, train, terms)
+        arm = arm._replace(g0=tilt.g0)
+        bar.update()
+    bar.set_postfix_str(args.method)
+    fit = identify(arm, train, args.method, terms, own_offsets=args.own_offsets)
+    bar.update()
     held = None
     if args.hold_out:
-        test = samples.subset(slice(n_fit, None))
-        held = relative_errors(test.tau, fit.predict(arm, test))
+        test = last.subset(slice(n_fit, None)).usable_only()
+        held = relative_errors(test.tau, _with_offsets(fit, arm, test, len(samples) - 1))
     # the parameter file: physically consistent standard parameters
     if fit.method == "sdp":
         file_fit = fit
-    elif fit.method == "wls":  # the nearest consistent parameters in the weighted metric: the sdp itself
-        file_fit = identify(arm, train, "sdp", args.terms, base=fit.base)
-    else:                      # ... in the unweighted metric
-        file_fit = _sdp_unweighted(arm, train, args.terms, fit.base)
+    else:                      # the nearest consistent parameters in the data's metric: the sdp of the same residual
+        file_fit = _nearest_consistent(arm, train, terms, fit)
+    bar.update()
     identified = file_fit.arm(arm)
-    file_errors = relative_errors(samples.tau, predict_samples(identified, samples))
-    prov = provenance(rec, fit, options, args.terms, source=args.source, held_out=args.hold_out,
-                      command=f"python -m dvrk_model.identify fit --method {args.method}")
-    desc = (f"identified from {Path(args.data).name} by python -m dvrk_model.identify fit --method {args.method}"
+    file_errors = relative_errors(last.usable_only().tau, predict_samples(identified, last.usable_only()))
+    prov = provenance(recs[-1], fit, options, terms, source=args.source, held_out=args.hold_out,
+                      command=_command_line(argv))
+    prov["recordings"] = [Path(r.source).name for r in recs]
+    prov["friction_model"] = args.friction if args.terms is None else ",".join(terms)
+    prov.update(_excluded(train))
+    if choice is not None:
+        prov["friction_choice"] = choice.as_dict()
+    if tilt is not None:
+        prov["tilt"] = tilt.as_dict()
+    if fit.recording_offsets is not None:
+        prov["own_offsets"] = {Path(r.source).name: [float(x) for x in o] for r, o in zip(recs[1:], fit.recording_offsets)}
+    desc = (f"identified from {', '.join(Path(d).name for d in args.data)} by {PROG} fit --method {args.method}"
             + ("" if fit.method == "sdp" else " (standard parameters: the physically consistent ones nearest the fit)"))
     save_identified(args.output, identified, desc, prov)
+    bar.update()
+    bar.close()
+    which = "held-out" if args.hold_out else "fitted"
     if args.plot:          # files first: a closed stdout (`| head`) must not lose them
-        plot_fit(args.plot, samples, dvrk.efforts_to_dvrk(samples.tau),
-                 dvrk.efforts_to_dvrk(predict_samples(identified, samples)), n_fit if args.hold_out else None,
-                 f"{Path(args.data).name}: measured vs predicted ({args.method}, {args.bodies} bodies)")
+        plot_fit(args.plot, last, dvrk.efforts_to_dvrk(last.tau), dvrk.efforts_to_dvrk(predict_samples(identified, last)),
+                 n_fit if args.hold_out else None,
+                 f"{Path(args.data[-1]).name}: measured vs predicted ({args.method}, {args.bodies} bodies); "
+                 + (f"e on the held-out last {args.hold_out} samples (shaded)" if args.hold_out
+                    else "e on the fitted data (nothing held out)"))
     if args.report:
-        write_report(args.report, fit, held, file_errors, options, rec, args, plot=args.plot)
+        write_report(args.report, fit, held, file_errors, options, recs[-1], args, plot=args.plot, choice=choice,
+                     tilt=tilt, excluded=_excluded(train), terms=terms)
     if args.json:
         out = fit_summary(fit, held)
         out["written_parameters_errors"] = dict(zip(ACTUATED, map(float, file_errors)))
+        out["friction_terms"] = list(terms)
+        out.update(_excluded(train))
+        if choice is not None:
+            out["friction_choice"] = choice.as_dict()
+        if tilt is not None:
+            out["tilt"] = tilt.as_dict()
         print(json.dumps(out, indent=2))
     else:
+        if choice is not None:
+            print(choice.table() + "\n")
+        if tilt is not None:
+            print(tilt.describe() + "\n")
+        ex = _excluded(train)
+        print(f"left out: {ex['stale_samples_left_out']} stale and {ex['saturated_samples_left_out']} saturated samples "
+              f"(friction terms: {', '.join(terms) or 'none'})\n")
         print(fit_table(fit, held, file_errors=file_errors))
-        print(f"\nparameters written to {args.output}")
+        print(f"\nparameters written to {args.output} (the plot, if any, shows the {which} error)")
     return 0
 
 
-def _sdp_unweighted(arm: PSM, samples: Samples, terms: Sequence[str], base: BaseParameters) -> Fit:
-    """The sdp fit of the unweighted (ols) residual."""
-    W = regressor_rows(arm, samples)[:, base.independent]
-    y = samples.tau.reshape(-1)
-    params, st, desc = _sdp(arm, base, W, y, np.ones(len(y)), terms, PSEUDO_INERTIA_EPS, SDP_REGULARIZATION,
-                            arm.parameters, "CLARABEL")
+def _with_offsets(fit: Fit, arm: PSM, s: Samples, k: int) -> np.ndarray:
+    """The fit's efforts at samples of recording k (its own offsets added when it has them)."""
+    out = fit.predict(arm, s)
+    if fit.recording_offsets is not None and k >= 1:
+        out = out + fit.recording_offsets[k - 1]
+    return out
+
+
+def _nearest_consistent(arm: PSM, train: Sequence[Samples], terms: Sequence[str], fit: Fit) -> Fit:
+    """The sdp of the ols (unweighted) or wls (weighted) residual: physically consistent parameters."""
+    if fit.method == "wls":
+        return identify(arm, train, "sdp", terms, base=fit.base)
+    base = fit.base
+    groups = [g.usable_only() for g in train]
+    W = np.vstack([regressor_rows(arm, g, base.extra)[:, base.independent] for g in groups])
+    y = np.concatenate([g.tau.reshape(-1) for g in groups])
+    params, _, st, desc = _sdp(arm, base, W, y, np.ones(len(y)), terms, PSEUDO_INERTIA_EPS, SDP_REGULARIZATION,
+                               extended_parameters(arm, base.extra), "CLARABEL")
     beta = base.beta(params)
-    errors = relative_errors(samples.tau, (W @ beta).reshape(-1, N_ACTUATED))
+    errors = relative_errors(y.reshape(-1, N_ACTUATED), (W @ beta).reshape(-1, N_ACTUATED))
     return Fit("sdp", base, beta, np.full(base.rank, np.nan), params, np.full(N_ACTUATED, np.nan), errors,
-               float(np.linalg.cond(W)), base.rank, st, samples.n, desc)
+               float(np.linalg.cond(W)), base.rank, st, len(y) // N_ACTUATED, desc)
 
 
-def write_report(path: str | Path, fit: Fit, held: np.ndarray | None, file_errors: np.ndarray, options: Processing,
-                 rec: Recording, args: argparse.Namespace, plot: str | None = None) -> Path:
-    """A Markdown report of a ``fit`` run."""
-    def row(name: str, v: Sequence[float]) -> str:
-        return f"| {name} | " + " | ".join(f"{x:.4f}" for x in v) + " |"
+def _cmd_calibrate(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
+    from .calibrate import calibrate
 
-    lines = [f"# Identification of {Path(rec.source).name}", "",
-             f"- recording: `{Path(rec.source).name}`, {rec.n} samples at {rec.rate:g} Hz"
-             + (f" ({args.source})" if args.source else ""),
-             f"- processing: {options.describe()}",
-             f"- model: {args.bodies} bodies, actuation terms {', '.join(args.terms) or 'none'}",
-             f"- method: {fit.method} ({fit.solver}); solve time {fit.solve_time:.3g} s",
-             f"- {fit.n_samples} samples fitted" + (f", the last {args.hold_out} held out" if args.hold_out else ""),
-             f"- {fit.base.rank} base parameters; cond(W_b) = {fit.cond:.4g}", "",
-             "## Relative error per joint, e_j = ‖τ_j − τ̂_j‖ / ‖τ_j‖", "",
-             "| data | " + " | ".join(ACTUATED) + " |", "|---|" + "---|" * N_ACTUATED,
-             row("fitted", fit.errors)]
-    if held is not None:
-        lines.append(row("held out", held))
-    lines += [row("written parameters, all samples", file_errors), "",
-              "## Base parameters", "", "| # | value | std | combination |", "|---|---|---|---|"]
-    for i, (b, sd, lab) in enumerate(zip(fit.beta, fit.std, fit.base.labels)):
-        lines.append(f"| {i + 1} | {b:.6g} | {sd:.3g} | `{lab}` |")
-    if plot:
-        lines += ["", f"![measured vs predicted efforts]({Path(plot).name})"]
-    return atomic_write_text(path, "\n".join(lines) + "\n")
+    _check_outputs(args, ("output", "report"), [*args.data, args.params])
+    bar = _progress(4, "identify calibrate")
+    recs, samples, options = _recordings(args)
+    if len(samples) > 1:
+        raise ValueError("calibrate takes one short recording (--data once); fit takes several")
+    bar.update()
+    prior = PSM(backend=args.backend) if args.params is None else _load(args)
+    terms, choice = _friction(args, prior, samples, bar)
+    bar.update()
+    bar.set_postfix_str("ridge toward the prior")
+    cal = calibrate(prior, samples[0], terms, folds=args.folds)
+    bar.update()
+    identified = cal.fit.arm(prior)
+    s = samples[0].usable_only()
+    file_errors = relative_errors(s.tau, predict_samples(identified, s))
+    prov = provenance(recs[0], cal.fit, options, terms, source=args.source, command=_command_line(argv))
+    prov["prior"] = args.params or "PSM() (the package's identified defaults)"
+    prov["friction_model"] = args.friction if args.terms is None else ",".join(terms)
+    prov["calibration"] = cal.as_dict()
+    prov.update(_excluded(samples))
+    if choice is not None:
+        prov["friction_choice"] = choice.as_dict()
+    save_identified(args.output, identified, f"calibrated from {Path(args.data[0]).name} by {PROG} calibrate", prov)
+    bar.update()
+    bar.close()
+    ex = _excluded(samples)
+    lines = []
+    if choice is not None:
+        lines += [choice.table(), ""]
+    lines += [f"calibration: {cal.seconds:.1f} s of data ({cal.n_samples} samples; {ex['stale_samples_left_out']} stale "
+              f"and {ex['saturated_samples_left_out']} saturated left out), friction terms {', '.join(terms)}",
+              f"prior: {prov['prior']}; ridge weight λ = {cal.lam:.3g} chosen by {args.folds}-fold cross-validation:",
+              "  " + "  ".join(f"λ {k:.3g}: {np.sum(v):.4f}" for k, v in cal.cv.items()),
+              f"base parameters fitted from the data (resolution ≥ 0.5): {int(np.sum(cal.resolution >= 0.5))} of "
+              f"{cal.fit.base.rank}; left at the prior: {len(cal.at_prior)}"]
+    lines += [f"    {_short(lab)}" for lab in cal.at_prior]
+    lines += ["relative error e_j on the calibration data (written parameters): "
+              + ", ".join(f"{j} {e:.4f}" for j, e in zip(ACTUATED, file_errors)),
+              f"parameters written to {args.output}"]
+    if args.report:
+        from .._io import atomic_write_text
+
+        atomic_write_text(args.report, "# Calibration\n\n```\n" + "\n".join(lines) + "\n```\n")
+    if args.json:
+        out = {"calibration": cal.as_dict(), "friction_terms": list(terms), "errors": dict(zip(ACTUATED, map(float, file_errors))),
+               "at_prior": cal.at_prior, **ex}
+        if choice is not None:
+            out["friction_choice"] = choice.as_dict()
+        print(json.dumps(out, indent=2))
+    else:
+        print("\n".join(lines))
+    return 0
 
 
-def _cmd_predict(args: argparse.Namespace) -> int:
-    from .._io import check_output_path
+def _short(label: str, width: int = 100) -> str:
+    from .report import abbreviate
 
-    check_output_path(args.output, [args.data, args.params])
+    return abbreviate(label, width)
+
+
+def _cmd_predict(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
+    _check_outputs(args, ("output",), [args.data, args.params])
     arm = _load(args)
     rec = read_recording(args.data, args.format, args.rate)
-    efforts = predict(arm, rec, _processing(args))
+    options = _processing(args)
+    efforts = predict(arm, rec, options)
     write_prediction(args.output, efforts, inputs=[args.data, args.params])
-    n = int(np.sum(np.all(np.isfinite(efforts), axis=1)))
+    ok = np.all(np.isfinite(efforts), axis=1)
+    n = int(np.sum(ok))
     msg = f"{rec.n} lines written to {args.output} ({n} predicted, {rec.n - n} empty at the ends)"
     if rec.tau is not None:
-        ok = np.all(np.isfinite(efforts), axis=1)
-        e = relative_errors(filter_signal(rec.tau, rec.rate, args.order, None if args.cutoff == 0 else args.cutoff)[ok],
-                            efforts[ok])
-        msg += "; relative error vs the filtered efforts: " + ", ".join(f"{j} {x:.3f}" for j, x in zip(ACTUATED, e))
+        use = ok & ~stale_rows(rec) & ~saturated_rows(rec, options.saturation)
+        e = relative_errors(filter_signal(rec.tau, rec.rate, args.order, options.cutoff)[use], efforts[use])
+        msg += (f"; relative error vs the filtered efforts ({int(np.sum(~use & ok))} stale or saturated samples left out): "
+                + ", ".join(f"{j} {x:.3f}" for j, x in zip(ACTUATED, e)))
     print(msg)
     return 0
 
 
-def _cmd_excite(args: argparse.Namespace) -> int:
-    from .._io import check_output_path
-
-    for out in (args.output, args.plot):
-        if out is not None:
-            check_output_path(out, [args.params])
+def _cmd_excite(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
+    _check_outputs(args, ("output", "plot"), [args.params])
     if args.periods < 1:
         raise ValueError(f"--periods must be ≥ 1; got {args.periods}")
     arm = _load(args, args.bodies)
@@ -294,8 +466,9 @@ def _cmd_excite(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m dvrk_model.identify {fit, predict, excite}``; exit 0 on success, 2 on bad input."""
+    """``python -m dvrk_model.identify {fit, calibrate, predict, excite}``; exit 0 on success, 2 on bad input."""
     args = _parser().parse_args(argv)
     with warnings.catch_warnings():
         warnings.simplefilter("always", IdentificationWarning)
-        return {"fit": _cmd_fit, "predict": _cmd_predict, "excite": _cmd_excite}[args.command](args)
+        cmd = {"fit": _cmd_fit, "calibrate": _cmd_calibrate, "predict": _cmd_predict, "excite": _cmd_excite}
+        return cmd[args.command](args, argv)

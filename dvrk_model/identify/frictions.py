@@ -5,7 +5,8 @@ so the base-parameter and SDP machinery is unchanged). :func:`choose_friction` f
 candidate of :data:`dvrk_model.friction.MODELS` (or those given) by WLS on all but one of ``folds``
 contiguous time blocks of each recording and scores the left-out block with the relative error per
 joint ``e_j = ‖τ_j − τ̂_j‖ / ‖τ_j‖`` (stale and saturated samples left out); the model with the
-smallest mean held-out error summed over the joints wins. The regressor is computed once for the
+smallest mean held-out error summed over the joints wins (the one with the fewest terms among
+those within :data:`AUTO_TOLERANCE` of it). The regressor is computed once for the
 union of the candidates' terms; each candidate takes its base-parameter columns from it.
 """
 
@@ -26,6 +27,9 @@ from .solvers import regressor_rows
 
 __all__ = ["CV_FOLDS", "FrictionChoice", "choose_friction", "cv_scores", "time_blocks"]
 
+#: Candidates within this fraction of the best criterion count as equal: the one with the fewest
+#: terms among them is chosen (a superset of the true law scores the same up to noise).
+AUTO_TOLERANCE = 0.01
 #: Number of contiguous time blocks of the cross-validation (each recording is cut into this many).
 CV_FOLDS = 5
 
@@ -153,6 +157,8 @@ def choose_friction(arm: PSM, samples: Samples | Sequence[Samples], candidates: 
         e = grams.scores(idx)
         scores[m] = np.mean(e, axis=0)
         crit[m] = float(np.sum(scores[m]))
-    best = min(names, key=lambda m: crit[m])
+    low = min(crit.values())
+    near = [m for m in names if crit[m] <= low * (1 + AUTO_TOLERANCE)]     # parsimony among the near-best
+    best = min(near, key=lambda m: (len(friction.MODELS[m]), crit[m]))
     return FrictionChoice(best, friction.model_terms(best),
                           scores, crit, folds)

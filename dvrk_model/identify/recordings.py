@@ -10,7 +10,7 @@ import numpy as np
 
 from .._io import atomic_open, read_text_limited
 from ..model import N_ACTUATED
-from ._common import CSV_Q, CSV_QD, CSV_TAU, CSV_TIME, FORMATS, RATE_RTOL, RECORDING_MAX_BYTES, WPI_RATE
+from ._common import CSV_Q, CSV_QD, CSV_TAU, CSV_TIME, FORMATS, RATE_RTOL, WPI_RATE
 
 
 @dataclass(frozen=True, eq=False)
@@ -63,7 +63,7 @@ def _rows(rows: np.ndarray, base: int = 0) -> str:
 
 def _read_table(path: Path, header: bool) -> tuple[list[str] | None, np.ndarray]:
     """Comma-separated numbers; every row the same number of fields (error names the line)."""
-    text = read_text_limited(path, RECORDING_MAX_BYTES, what="recording")
+    text = read_text_limited(path, "recording_bytes", what="recording")   # DVRK_MODEL_MAX_RECORDING_BYTES
     lines = [(i + 1, ln) for i, ln in enumerate(text.splitlines()) if ln.strip() and not ln.lstrip().startswith("#")]
     if not lines:
         raise ValueError(f"{path}: the recording is empty")

@@ -20,6 +20,26 @@ from .recordings import Recording
 from .solvers import Fit, relative_errors
 
 
+#: Base-parameter combinations longer than this are shortened in tables (the full text is in --json).
+LABEL_WIDTH = 110
+
+
+def abbreviate(label: str, width: int = LABEL_WIDTH) -> str:
+    """``label`` (a sum of terms) cut after the terms that fit in ``width`` characters, with
+    ``… (+k more terms)`` appended; unchanged if it fits."""
+    if len(label) <= width:
+        return label
+    parts = label.replace(" − ", " + −").split(" + ")
+    out, k = "", 0
+    for i, t in enumerate(parts):
+        piece = t if not out else (f" − {t[1:]}" if t.startswith("−") else f" + {t}")
+        if len(out) + len(piece) > width - 20 and out:
+            k = len(parts) - i
+            break
+        out += piece
+    return f"{out} … (+{k} more terms)" if k else out
+
+
 def _row(label: str, values: Sequence[float], fmt: str = "{:>10.4f}") -> str:
     return f"{label:<22}" + "".join(fmt.format(v) for v in values)
 
@@ -39,7 +59,7 @@ def fit_table(fit: Fit, held_out: np.ndarray | None = None, *, file_errors: np.n
     lines.append(_row("noise σ_j", fit.sigma, "{:>10.4g}") + "   (" + ", ".join(EFFORT_UNITS) + ")")
     lines += ["", "base parameters β = π_b + K π_d (SI units)", f"{'#':>3}  {'value':>12}  {'std':>10}  combination"]
     for i, (b, sd, lab) in enumerate(zip(fit.beta, fit.std, fit.base.labels)):
-        lines.append(f"{i + 1:>3}  {b:>12.5g}  {sd:>10.3g}  {lab}")
+        lines.append(f"{i + 1:>3}  {b:>12.5g}  {sd:>10.3g}  {abbreviate(lab)}")
     return "\n".join(lines)
 
 
@@ -143,3 +163,48 @@ def save_identified(path: str | Path, arm: PSM, description: str, prov: dict[str
     from ..params import save_params
 
     return save_params(path, arm, description, provenance=prov)
+
+
+def write_report(path: str | Path, fit: Fit, held: np.ndarray | None, file_errors: np.ndarray, options: Processing,
+                 rec: Recording, args: Any, plot: str | None = None, *, choice: Any = None, tilt: Any = None,
+                 excluded: dict[str, int] | None = None, terms: Sequence[str] = ()) -> Path:
+    """A Markdown report of a ``fit`` run: data, processing, friction model (and its cross-validation
+    scores), tilt, errors per joint (fitted, held out, written parameters), base parameters."""
+    from .._io import atomic_write_text
+
+    def row(name: str, v: Sequence[float]) -> str:
+        return f"| {name} | " + " | ".join(f"{x:.4f}" for x in v) + " |"
+
+    data = getattr(args, "data", [rec.source])
+    data = [data] if isinstance(data, str) else list(data)
+    lines = [f"# Identification of {', '.join(Path(d).name for d in data)}", "",
+             f"- recording(s): {', '.join(f'`{Path(d).name}`' for d in data)}; the last: {rec.n} samples at "
+             f"{rec.rate:g} Hz" + (f" ({args.source})" if getattr(args, "source", "") else ""),
+             f"- processing: {options.describe()}",
+             f"- model: {getattr(args, 'bodies', 'dvrk')} bodies, friction terms {', '.join(terms) or 'none'}",
+             f"- method: {fit.method} ({fit.solver}); solve time {fit.solve_time:.3g} s",
+             f"- {fit.n_samples} samples fitted" + (f", the last {args.hold_out} held out" if getattr(args, "hold_out", 0)
+                                                    else "")]
+    if excluded:
+        lines.append(f"- left out: {excluded.get('stale_samples_left_out', 0)} stale and "
+                     f"{excluded.get('saturated_samples_left_out', 0)} saturated samples")
+    lines.append(f"- {fit.base.rank} base parameters; cond(W_b) = {fit.cond:.4g}")
+    if tilt is not None:
+        lines.append(f"- {tilt.describe()}")
+    lines += ["", "## Relative error per joint, e_j = ‖τ_j − τ̂_j‖ / ‖τ_j‖", "",
+              "| data | " + " | ".join(ACTUATED) + " |", "|---|" + "---|" * N_ACTUATED, row("fitted", fit.errors)]
+    if held is not None:
+        lines.append(row("held out", held))
+    lines.append(row("written parameters, all samples of the last recording", file_errors))
+    if choice is not None:
+        lines += ["", f"## Friction model: `{choice.model}` (cross-validation, {choice.folds} time blocks)", "",
+                  "| model | " + " | ".join(ACTUATED) + " | sum |", "|---|" + "---|" * (N_ACTUATED + 1)]
+        for m, v in choice.scores.items():
+            lines.append(f"| {m}{' (chosen)' if m == choice.model else ''} | " + " | ".join(f"{x:.4f}" for x in v)
+                         + f" | {choice.criterion[m]:.4f} |")
+    lines += ["", "## Base parameters", "", "| # | value | std | combination |", "|---|---|---|---|"]
+    for i, (b, sd, lab) in enumerate(zip(fit.beta, fit.std, fit.base.labels)):
+        lines.append(f"| {i + 1} | {b:.6g} | {sd:.3g} | `{abbreviate(lab)}` |")
+    if plot:
+        lines += ["", f"![measured vs predicted efforts]({Path(plot).name})"]
+    return atomic_write_text(path, "\n".join(lines) + "\n")

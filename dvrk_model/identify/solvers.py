@@ -67,6 +67,8 @@ class Fit:
     n_samples: int
     solver: str = ""
     weights: np.ndarray = field(default_factory=lambda: np.ones(N_ACTUATED))
+    #: (k − 1, 3) the own offsets of recordings 2 … k (``own_offsets``), else None
+    recording_offsets: np.ndarray | None = None
 
     def predict(self, arm: PSM, samples: Samples) -> np.ndarray:
         """Efforts τ̄ (M, 3) of the fitted model at the samples (home coordinates)."""
@@ -81,10 +83,10 @@ class Fit:
         return with_extended(arm, self.parameters, self.base.extra)
 
 
-def _check_excitation(arm: PSM, samples: Samples, Wb: np.ndarray, base: BaseParameters) -> tuple[int, float]:
+def _check_excitation(arm: PSM, qbar: np.ndarray, Wb: np.ndarray, base: BaseParameters) -> tuple[int, float]:
     """Rank and condition number of the data's base regressor; ValueError if a joint does not move
     or the data cannot identify every base parameter; a warning if it is badly conditioned."""
-    span = np.ptp(samples.qbar, axis=0)
+    span = np.ptp(qbar, axis=0)
     still = [f"{ACTUATED[j]} (spans {span[j]:.3g} {UNITS[j]})" for j in range(N_ACTUATED) if span[j] < MIN_SPAN]
     if still:
         raise ValueError(f"the trajectory does not excite the arm: joint {', '.join(still)} does not move; a fit needs "
@@ -124,10 +126,12 @@ def translating_links(arm: PSM, samples: int = 16, seed: int = 0) -> list[int]:
     return out
 
 
-def identify(arm: PSM, samples: Samples, method: str = "sdp", terms: Sequence[str] = ACTUATION_TERMS, *,
+def identify(arm: PSM, samples: Samples | Sequence[Samples], method: str = "sdp",
+             terms: Sequence[str] = ACTUATION_TERMS, *,
              base: BaseParameters | None = None, eps: float = PSEUDO_INERTIA_EPS,
              regularization: float = SDP_REGULARIZATION, prior: Any = None, solver: str = "CLARABEL",
-             symmetric_links: bool = True) -> Fit:
+             symmetric_links: bool = True, own_offsets: bool = False,
+             ridge: tuple[float, np.ndarray, np.ndarray] | None = None) -> Fit:
     """Fit ``arm``'s parameters to processed samples (SPEC §13).
 
     ``method``: ``"ols"`` ``β̂ = argmin ‖W_b β − τ‖²``; ``"wls"`` the same with the rows of joint j
@@ -144,6 +148,12 @@ def identify(arm: PSM, samples: Samples, method: str = "sdp", terms: Sequence[st
     1e-4 kg·m, within its standard deviation), and without it the arm folds exactly into a
     3-joint MuJoCo tree (:mod:`dvrk_model.mjcf`); ``False`` leaves it free.
 
+    ``samples``: one :class:`Samples` or a sequence of them (several recordings, each processed on
+    its own, stacked); ``own_offsets``: each recording after the first gets its own offset per joint
+    (free columns; :attr:`Fit.recording_offsets`). ``ridge`` = ``(λ, d (r,), β_prior (r,))`` adds
+    ``λ Σ_i d_i A_ii (β_i − β_prior,i)²`` (A = W_bᵀ Λ² W_b: λ dimensionless) to the least-squares objective (a calibration toward a prior,
+    :mod:`~dvrk_model.identify.calibrate`); the SDP's ``regularization`` then pulls toward ``prior``.
+
     Standard deviations: ``σ² (W_bᵀ W_b)⁻¹`` (weighted for wls/sdp), with σ² the residual variance
     divided by the filter's noise bandwidth κ (:attr:`Samples.noise_bandwidth`): the filtered
     residual of white noise keeps κ of its variance but the estimate's variance is that of the
@@ -152,49 +162,78 @@ def identify(arm: PSM, samples: Samples, method: str = "sdp", terms: Sequence[st
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
-    if samples.tau is None:
+    groups = [samples] if isinstance(samples, Samples) else list(samples)
+    if not groups:
+        raise ValueError("samples: give at least one recording's samples")
+    if any(g.tau is None for g in groups):
         raise ValueError("the samples have no efforts (tau): a fit needs them")
-    samples = samples.usable_only()       # stale and saturated samples are left out
+    groups = [g.usable_only() for g in groups]       # stale and saturated samples are left out
     bp = base_parameters(arm, terms) if base is None else base
     if base is not None and not np.array_equal(base.columns, parameter_columns(arm, terms)):
         raise ValueError(f"base was computed for other actuation terms than terms={list(terms)}")
+    n_all = sum(g.n for g in groups)
     need = MIN_SAMPLES_PER_PARAMETER * bp.rank
-    if samples.n < need:
-        raise ValueError(f"{samples.n} samples after processing is too few to fit {bp.rank} base parameters "
+    if n_all < need:
+        raise ValueError(f"{n_all} samples after processing is too few to fit {bp.rank} base parameters "
                          f"(need ≥ {need}); record longer")
-    W = regressor_rows(arm, samples, bp.extra)
-    Wb = W[:, bp.independent]
-    y = samples.tau.reshape(-1)
+    Wb = np.vstack([regressor_rows(arm, g, bp.extra)[:, bp.independent] for g in groups])
+    y = np.concatenate([g.tau.reshape(-1) for g in groups])
+    F = _offset_columns([g.n for g in groups]) if own_offsets and len(groups) > 1 else np.zeros((len(y), 0))
     m, r = Wb.shape
-    rank, cond = _check_excitation(arm, samples, Wb, bp)
-    kappa = samples.noise_bandwidth
+    rank, cond = _check_excitation(arm, np.vstack([g.qbar for g in groups]), Wb, bp)
+    kappa = float(np.mean([g.noise_bandwidth for g in groups]))
+    X = np.hstack([Wb, F])
     t0 = time.perf_counter()
-    beta, res = _ls(Wb, y)
-    dof = m - r
+    beta, res = _ls(X, y)
+    dof = m - X.shape[1]
     sigma = np.sqrt(np.sum(res.reshape(-1, N_ACTUATED) ** 2, axis=0) / (dof / N_ACTUATED) / kappa)
     weights = np.ones(N_ACTUATED)
+    w = np.ones(m)
     if method in ("wls", "sdp"):
         weights = 1.0 / np.where(sigma > 0, sigma, 1.0)
-        w = np.tile(weights, samples.n)
-        beta, res_w = _ls(Wb * w[:, None], y * w)
-        s2 = float(res_w @ res_w) / dof / kappa
-        cov = s2 * np.linalg.inv((Wb * w[:, None]).T @ (Wb * w[:, None]))
-        cond = float(np.linalg.cond(Wb * w[:, None]))
+        w = np.tile(weights, n_all)
+    Xw, yw = X * w[:, None], y * w
+    A = Xw.T @ Xw
+    if ridge is not None:                 # d relative to the data's weight on each β_i: λ dimensionless
+        lam, d, target = ridge
+        D = np.zeros(X.shape[1])
+        D[:r] = lam * np.asarray(d, dtype=float) * np.diag(A)[:r]
+        ridge = (1.0, D[:r], np.asarray(target, dtype=float))
+        beta = np.linalg.solve(A + np.diag(D), Xw.T @ yw + D * np.concatenate([target, np.zeros(F.shape[1])]))
     else:
-        cov = float(res @ res) / dof / kappa * np.linalg.inv(Wb.T @ Wb)
+        beta, _ = _ls(Xw, yw)
+    res_w = yw - Xw @ beta
+    s2 = float(res_w @ res_w) / dof / kappa
+    cov = s2 * np.linalg.inv(A)
+    if method != "ols":
+        cond = float(np.linalg.cond(Xw[:, :r]))
     solve_time = time.perf_counter() - t0
     std = np.sqrt(np.diag(cov))
-    params, desc = None, "numpy.linalg.lstsq"
+    offsets = beta[r:].reshape(-1, N_ACTUATED) if F.shape[1] else None
+    beta, std = beta[:r], std[:r]
+    params, desc = None, "numpy.linalg.lstsq" if ridge is None else "ridge least squares toward the prior"
     if method == "sdp":
         zero = [N_BODY_PARAMETERS * k + 2 for k in translating_links(arm)] if symmetric_links else []
-        params, solve_time, desc = _sdp(arm, bp, Wb, y, np.tile(weights, samples.n), terms, eps, regularization,
-                                        extended_parameters(arm, bp.extra) if prior is None
-                                        else np.asarray(prior, dtype=float), solver,
-                                        zero)
+        params, u, solve_time, desc = _sdp(arm, bp, Wb, y, w, terms, eps, regularization,
+                                           extended_parameters(arm, bp.extra) if prior is None
+                                           else np.asarray(prior, dtype=float), solver, zero, free=F, ridge=ridge)
         beta = bp.beta(params)
-    tau_hat = (Wb @ beta).reshape(-1, N_ACTUATED)
-    return Fit(method, bp, beta, std, params, sigma, relative_errors(samples.tau, tau_hat), cond, rank,
-               solve_time, samples.n, desc, weights)
+        offsets = u.reshape(-1, N_ACTUATED) if F.shape[1] else None
+    tau_hat = (Wb @ beta + (F @ offsets.ravel() if offsets is not None else 0.0)).reshape(-1, N_ACTUATED)
+    return Fit(method, bp, beta, std, params, sigma, relative_errors(y.reshape(-1, N_ACTUATED), tau_hat), cond, rank,
+               solve_time, n_all, desc, weights, offsets)
+
+
+def _offset_columns(counts: Sequence[int]) -> np.ndarray:
+    """Free columns (3 Σ n, 3 (k − 1)): recording i ≥ 1's own offset per joint (1 on its rows of joint j)."""
+    total = sum(counts)
+    F = np.zeros((N_ACTUATED * total, N_ACTUATED * (len(counts) - 1)))
+    start = counts[0]
+    for i, n in enumerate(counts[1:]):
+        for j in range(N_ACTUATED):
+            F[N_ACTUATED * start + j:N_ACTUATED * (start + n):N_ACTUATED, N_ACTUATED * i + j] = 1.0
+        start += n
+    return F
 
 
 def _need_cvxpy() -> Any:
@@ -233,8 +272,10 @@ def _bounds(arm: PSM, bp: BaseParameters, terms: Sequence[str]) -> tuple[list[in
 
 def _sdp(arm: PSM, bp: BaseParameters, Wb: np.ndarray, y: np.ndarray, w: np.ndarray, terms: Sequence[str],
          eps: float, lam: float, prior: np.ndarray, solver: str,
-         zero: Sequence[int] = ()) -> tuple[np.ndarray, float, str]:
-    """The physically consistent fit: see :func:`identify`. Returns (π̂, solve time, solver text).
+         zero: Sequence[int] = (), *, free: np.ndarray | None = None,
+         ridge: tuple[float, np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray, float, str]:
+    """The physically consistent fit: see :func:`identify`. Returns (π̂, the free columns' values,
+    solve time, solver text). ``free`` (3 M, f): columns with unconstrained coefficients (own offsets).
 
     π is the extended parameter vector (:func:`~dvrk_model.identify.base.extended_names`). If the
     solver fails, the same problem is solved again scaled to unit objective at the prior (a clean,
@@ -244,10 +285,12 @@ def _sdp(arm: PSM, bp: BaseParameters, Wb: np.ndarray, y: np.ndarray, w: np.ndar
     from scipy.linalg import qr
 
     # ‖Λ (W_b E π − y)‖² = ‖R E π − Qᵀ Λ y‖² + const with Λ W_b = Q R: r rows instead of 3 M
-    Q, R = qr(Wb * w[:, None], mode="economic")
+    nf = 0 if free is None else free.shape[1]
+    Q, R = qr(np.hstack([Wb, free]) * w[:, None] if nf else Wb * w[:, None], mode="economic")
     z = Q.T @ (y * w)
     rows = len(y)
     p = bp.E.shape[1]
+    u = cp.Variable(nf) if nf else None
     if len(prior) != p:
         raise ValueError(f"prior must have {p} parameters (the extended parameter vector); got {len(prior)}")
     pi = cp.Variable(p)
@@ -259,9 +302,14 @@ def _sdp(arm: PSM, bp: BaseParameters, Wb: np.ndarray, y: np.ndarray, w: np.ndar
     held, nonneg, pair = _bounds(arm, bp, terms)
     held = sorted(set(held) | set(zero))
     cons += [pi[i] == 0 for i in held] + [pi[i] >= 0 for i in nonneg] + [pi[i] + pi[k] >= 0 for i, k in pair]
-    data = cp.sum_squares(R @ bp.E @ pi - z) / rows
+    r = bp.E.shape[0]
+    fitted = R[:, :r] @ bp.E @ pi + (R[:, r:] @ u if nf else 0)
+    data = cp.sum_squares(fitted - z) / rows
     reg = lam * cp.sum_squares(pi - prior)
-    at_prior = float(np.sum((R @ bp.E @ prior - z) ** 2) / rows)
+    if ridge is not None:
+        rl, rd, rt = ridge
+        reg = reg + rl * cp.sum(cp.multiply(np.asarray(rd, dtype=float), cp.square(bp.E @ pi - rt))) / rows
+    at_prior = float(np.sum((R[:, :r] @ bp.E @ prior - z) ** 2) / rows)
     attempts = [(solver, 1.0), (solver, 1.0 / max(at_prior, 1e-300))]
     if "SCS" in cp.installed_solvers() and solver != "SCS":
         attempts.append(("SCS", 1.0 / max(at_prior, 1e-300)))
@@ -290,4 +338,5 @@ def _sdp(arm: PSM, bp: BaseParameters, Wb: np.ndarray, y: np.ndarray, w: np.ndar
     for i, k in pair:
         out[i] = max(out[i], -out[k])
     st = float(stats.solve_time) if stats.solve_time is not None else math.nan
-    return out, st, f"cvxpy {cp.__version__} + {used}, {stats.num_iters} iterations, status {prob.status}"
+    uv = np.zeros(0) if not nf else np.array(u.value, dtype=float)
+    return out, uv, st, f"cvxpy {cp.__version__} + {used}, {stats.num_iters} iterations, status {prob.status}"
