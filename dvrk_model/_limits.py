@@ -64,6 +64,20 @@ LIMITS: dict[str, Limit] = {
     "integration_steps": Limit(20_000, "DVRK_MODEL_MAX_INTEGRATION_STEPS", "steps",
                                "steps a simulation needs (duration × fastest closed-loop rate / 4)",
                                "`simulate`, `simulate.simulate` (stiff gains, e.g. `--kp 1e12`)"),
+    # ---- identify excite / fit (ident) ----
+    "excite_periods": Limit(1000, "DVRK_MODEL_MAX_EXCITE_PERIODS", "periods", "periods an excitation writes",
+                            "`identify excite --periods`"),
+    "excite_harmonics": Limit(30, "DVRK_MODEL_MAX_EXCITE_HARMONICS", "harmonics", "harmonics per joint of an excitation",
+                              "`identify excite --harmonics`"),
+    "excite_rows": Limit(2_000_000, "DVRK_MODEL_MAX_EXCITE_ROWS", "rows",
+                         "rows an excitation file holds (periods × rate / base frequency)",
+                         "`identify excite --periods/--rate/--base-frequency`"),
+    "excite_random": Limit(1000, "DVRK_MODEL_MAX_EXCITE_RANDOM", "trajectories", "random starts of an excitation",
+                           "`identify excite --random`"),
+    "excite_maxiter": Limit(10_000, "DVRK_MODEL_MAX_EXCITE_MAXITER", "iterations", "optimiser iterations of an excitation",
+                            "`identify excite --maxiter`"),
+    "identify_folds": Limit(50, "DVRK_MODEL_MAX_IDENTIFY_FOLDS", "blocks", "time blocks of a cross-validation",
+                            "`identify fit/calibrate --folds`"),
 }
 
 

@@ -48,8 +48,17 @@ TERMS = BASIC_TERMS + EXTRA_TERMS
 SMOOTH_SCALE = np.array([0.02, 0.02, 0.005])
 #: Velocity scale of the Stribeck term per joint (rad/s, rad/s, m/s).
 STRIBECK_SCALE = np.array([0.05, 0.05, 0.01])
-#: Terms whose coefficient must be ≥ 0 (dissipative or inertial); ``viscous_positive`` ≥ −viscous.
-DISSIPATIVE = ("coulomb", "viscous", "armature", "coulomb_smooth", "drag", "stribeck")
+#: Terms whose coefficient must be ≥ 0 on their own (the package's Actuation: dissipative or inertial).
+DISSIPATIVE = ("coulomb", "viscous", "armature")
+#: The velocity-only terms of a joint's friction law; together they must dissipate:
+#: ``f(v) sign(v) ≥ 0`` on :func:`dissipation_grid` (each may be negative on its own, e.g. a
+#: velocity-weakening ``drag`` below a viscous term).
+VELOCITY_LAW = ("coulomb", "viscous", "coulomb_smooth", "viscous_positive", "drag", "stribeck")
+#: Velocities [rad/s, rad/s, m/s] up to which a friction law must dissipate (beyond the dVRK's
+#: speeds in the shared recordings, ~3 rad/s and ~0.5 m/s).
+DISSIPATION_VELOCITY = np.array([4.0, 4.0, 0.6])
+#: Points of the grid per sign (log-spaced from 1e-4 of the maximum to it).
+DISSIPATION_POINTS = 40
 
 #: Named friction models: the terms of each (every joint gets the same terms).
 MODELS: dict[str, tuple[str, ...]] = {
@@ -124,6 +133,31 @@ def columns(terms: Sequence[str], qbar: Any, qbar_d: Any, qbar_dd: Any) -> np.nd
     j = np.arange(n)
     out[..., j, j, :] = phi
     return out.reshape(phi.shape[:-2] + (n, n * k))
+
+
+def dissipation_grid(joint: int) -> np.ndarray:
+    """Velocities (2 P,) of joint ``joint`` at which a friction law must dissipate (both signs)."""
+    mag = DISSIPATION_VELOCITY[joint] * np.logspace(-4, 0, DISSIPATION_POINTS)
+    return np.concatenate([mag, -mag])
+
+
+def dissipates(laws: Mapping[str, Any], rtol: float = 1e-9) -> np.ndarray:
+    """(3,) True where joint j's velocity law (``laws``: term → coefficients (3,), the terms of
+    :data:`VELOCITY_LAW` among them) has ``f_j(v) sign(v) ≥ −rtol · scale`` on :func:`dissipation_grid`."""
+    out = np.ones(3, dtype=bool)
+    for j in range(3):
+        v = dissipation_grid(j)
+        vel = np.zeros((len(v), 3))
+        vel[:, j] = v
+        f = np.zeros(len(v))
+        scale = 0.0
+        for t, c in laws.items():
+            if t in VELOCITY_LAW:
+                phi = basis(t, np.zeros(3), vel, np.zeros(3))[:, j]
+                f += float(np.asarray(c, dtype=float)[j]) * phi
+                scale = max(scale, float(np.max(np.abs(np.asarray(c, dtype=float)[j] * phi))))
+        out[j] = bool(np.all(f * np.sign(v) >= -rtol * max(scale, 1e-300)))
+    return out
 
 
 def _check(extra: Mapping[str, Any]) -> None:

@@ -258,7 +258,7 @@ def _actuation(where: str, x: Any, base: Actuation) -> Actuation:
     if unknown:
         raise ParamsError(f"{where}: actuation.{unknown[0]}: unknown joint; the actuated joints are "
                           f"{', '.join(ACTUATED)}")
-    from .friction import DISSIPATIVE, EXTRA_TERMS
+    from .friction import EXTRA_TERMS
 
     values = {term: np.array(getattr(base, term), dtype=float) for term in ACTUATION_TERMS}
     extra = {term: np.array(c, dtype=float) for term, c in base.extra.items()}
@@ -268,7 +268,7 @@ def _actuation(where: str, x: Any, base: Actuation) -> Actuation:
         table = _table(where, f"actuation.{joint}", x[joint], ACTUATION_TERMS + EXTRA_TERMS)
         for term, v in table.items():
             value = _number(where, f"actuation.{joint}.{term}", v)
-            if (term in _NONNEGATIVE or term in DISSIPATIVE) and value < 0:
+            if term in _NONNEGATIVE and value < 0:
                 raise ParamsError(f"{where}: actuation.{joint}.{term}: must be >= 0; got {value}")
             if term in EXTRA_TERMS:
                 extra.setdefault(term, np.zeros(len(ACTUATED)))[j] = value

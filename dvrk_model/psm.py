@@ -160,7 +160,7 @@ class Actuation:
     extra: Any = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "extra", _friction_extra(self.extra, self.viscous))
+        extra = self.extra
         for name in ACTUATION_TERMS:
             arr = as_float_array(f"Actuation.{name}", getattr(self, name), (N_ACTUATED,), max_abs=SCALE_MAX).copy()
             if name != "offset" and np.any(arr < 0):
@@ -168,6 +168,7 @@ class Actuation:
                 raise ValueError(f"Actuation.{name}[{j}] ({ACTUATED[j]}) must be >= 0; got {arr[j]}")
             arr.flags.writeable = False
             object.__setattr__(self, name, arr)
+        object.__setattr__(self, "extra", _friction_extra(extra, self))
 
     @property
     def parameters(self) -> np.ndarray:
@@ -206,8 +207,9 @@ class Actuation:
 _VELOCITY_TERMS = ("coulomb_smooth", "viscous_positive", "drag", "stribeck")
 
 
-def _friction_extra(extra: Any, viscous: np.ndarray) -> Any:
-    """Validated read-only ``{term: coefficients (3,)}`` of extra friction terms (zeros dropped)."""
+def _friction_extra(extra: Any, actuation: Any) -> Any:
+    """Validated read-only ``{term: coefficients (3,)}`` of extra friction terms (zeros dropped); the
+    joint's whole velocity law (with coulomb and viscous) must dissipate (:func:`dvrk_model.friction.dissipates`)."""
     from types import MappingProxyType
 
     if not hasattr(extra, "items"):
@@ -219,14 +221,15 @@ def _friction_extra(extra: Any, viscous: np.ndarray) -> Any:
             raise ValueError(f"Actuation.extra: friction term must be one of {', '.join(_friction.EXTRA_TERMS)}; "
                              f"got {name!r}")
         arr = as_float_array(f"Actuation.extra[{name!r}]", value, (N_ACTUATED,), max_abs=SCALE_MAX).copy()
-        low = -viscous if name == "viscous_positive" else 0.0 if name in _friction.DISSIPATIVE else -np.inf
-        if np.any(arr < low):
-            j = int(np.flatnonzero(arr < low)[0])
-            raise ValueError(f"Actuation.extra[{name!r}][{j}] ({ACTUATED[j]}) must be >= "
-                             f"{'-viscous' if name == 'viscous_positive' else 0}; got {arr[j]}")
         if np.any(arr):
             arr.flags.writeable = False
             out[name] = arr
+    ok = _friction.dissipates({"coulomb": actuation.coulomb, "viscous": actuation.viscous, **out})
+    if not np.all(ok):
+        j = int(np.flatnonzero(~ok)[0])
+        raise ValueError(f"Actuation.extra: the friction law of joint {j} ({ACTUATED[j]}) must dissipate "
+                         f"(f(v)·v ≥ 0 up to {_friction.DISSIPATION_VELOCITY[j]:g} per s); got "
+                         + ", ".join(f"{t} {c[j]:g}" for t, c in out.items()))
     return MappingProxyType(out)
 
 

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dvrk_model import PSM, dvrk
+from dvrk_model import PSM, dvrk, friction
 from dvrk_model import identify as idf
 from dvrk_model.links import default_links
 from dvrk_model.psm import ACTUATION_TERMS, Actuation
@@ -161,6 +161,84 @@ def defaults(rec: idf.Recording, period: int, write: str | None) -> list[str]:
     return lines
 
 
+def _score(arm: PSM, s: idf.Samples, mask: np.ndarray) -> np.ndarray:
+    """Issue 21's metric on the processed samples selected by ``mask``: per joint ‖τ − τ̂‖ / ‖τ‖ with τ
+    the recorded efforts through the zero-phase 6th-order Butterworth at 5.4 Hz, the 200 samples at each
+    end left out (the processing's edge), samples with raw |τ_yaw| or |τ_pitch| > 3.2 N·m (and stale
+    rows) left out; τ̂ what ``arm`` predicts (``identify.predict_samples``, filtered like τ)."""
+    keep = mask & (s.usable if s.usable is not None else True)
+    sub = s.subset(keep)
+    return idf.relative_errors(sub.tau, idf.predict_samples(arm, sub))
+
+
+def _default_fit(arm: PSM, train: idf.Samples) -> tuple[PSM, str]:
+    """What ``identify fit`` does by default: friction model by cross-validation, then the SDP."""
+    choice = idf.choose_friction(arm, train)
+    return idf.identify(arm, train, "sdp", choice.terms).arm(arm), choice.model
+
+
+def targets(psm1: str | None, psm2: str | None, folds: int = 5) -> list[str]:
+    """Issue 21's targets with the defaults of ``identify fit`` and ``identify calibrate`` (see README)."""
+    from tqdm import tqdm
+
+    from dvrk_model.identify.calibrate import calibrate
+
+    lines = []
+    steps = (folds + 3 if psm2 else 0) + (1 if psm1 else 0)
+    bar = tqdm(total=steps, desc="targets", leave=False, disable=None, file=sys.stderr)
+    arm0 = PSM(g0=dvrk.g0_from_dvrk())
+    if psm2:
+        rec = idf.read_recording(psm2, "wpi")
+        s = idf.process(rec)
+        blocks = idf.time_blocks(s.n, folds)
+        errs, models = [], []
+        for blk in blocks:
+            fitted, model = _default_fit(arm0, s.subset(~blk))
+            errs.append(_score(fitted, s, blk))
+            models.append(model)
+            bar.update()
+        errs = np.array(errs)
+        full, model = _default_fit(arm0, s)
+        bar.update()
+        lines += [f"second arm ({Path(psm2).name}): {s.n_stale} stale and {s.n_saturated} saturated samples left out",
+                  f"  fit on {folds - 1} of {folds} time blocks, scored on the one left out (the 'other runs' proxy): "
+                  f"models chosen {', '.join(models)}",
+                  *(f"    block {i + 1}: e = {fmt(e)}" for i, e in enumerate(errs)),
+                  f"  median over blocks e = {fmt(np.median(errs, axis=0))}   (target ≤ 0.065 | 0.140 | 0.135)",
+                  f"  full fit: friction model {model}"]
+        short = idf.Recording(rec.q[:2000], rec.qd[:2000], rec.tau[:2000], rec.rate, "first 2000 rows")
+        ss = idf.process(short)
+        prior = PSM()
+        choice = idf.choose_friction(prior, ss)
+        cal = calibrate(prior, ss, choice.terms)
+        calibrated = cal.fit.arm(prior)
+        bar.update()
+        rest = s.index >= 2000
+        e_cal, e_full_rest, e_prior = (_score(a, s, rest) for a in (calibrated, full, prior))
+        med = np.median(errs, axis=0)
+        lines += [f"  calibrate on the first 2000 rows ({cal.seconds:.1f} s used) from PSM(): friction {choice.model}, "
+                  f"λ = {cal.lam:.3g}, {len(cal.at_prior)} of {cal.fit.base.rank} base parameters left at the prior",
+                  f"    on rows 2000…end (not seen): calibrated e = {fmt(e_cal)}; PSM() e = {fmt(e_prior)}",
+                  f"    ratio to the full fit's held-out median: {fmt(e_cal / med)} (target ≤ 1.10)",
+                  f"    (the full fit on the same rows, which it saw: e = {fmt(e_full_rest)})"]
+        from dvrk_model.identify.tilt import fit_tilt
+
+        for m in ("classic", model):
+            t = fit_tilt(arm0, s, friction.model_terms(m))
+            lines.append(f"  tilt with the {m} law: {t.describe()}")
+        bar.update()
+    if psm1:
+        rec = idf.read_recording(psm1, "wpi")
+        s = idf.process(rec)
+        last = np.arange(s.n) >= s.n - PERIOD
+        fitted, model = _default_fit(arm0, s.subset(~last))
+        bar.update()
+        lines += [f"first arm ({Path(psm1).name}): default fit without the last period (friction {model}), that period: "
+                  f"e = {fmt(_score(fitted, s, last))}   (target ≤ 0.029 | 0.111 | 0.127)"]
+    bar.close()
+    return lines
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--data", required=True, help="path to one_results.csv (WPI-AIM format, 200 Hz)")
@@ -168,7 +246,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("-o", "--output", help="also write the tables (Markdown) there")
     p.add_argument("--friction-study", action="store_true", help="measure richer friction models")
     p.add_argument("--write-defaults", metavar="FILE", help="write the identified default parameter file")
+    p.add_argument("--targets", metavar="PSM2_RUN1", help="issue 21's targets: the second arm's run1.csv "
+                   "(and --data, the first arm's recording)")
     args = p.parse_args(argv)
+    if args.targets:
+        text = "\n".join(targets(args.data, args.targets))
+        print(text)
+        if args.output:
+            Path(args.output).write_text(text + "\n", encoding="utf-8")
+        return 0
     rec = idf.read_recording(args.data, "wpi")
     out, _ = table(rec, args.period)
     if args.friction_study:

@@ -11,6 +11,7 @@ excitation's limits).
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
@@ -412,7 +413,7 @@ def test_cli_fit_writes_a_parameter_file_load_params_reads(tmp_path, wpi_file, f
 
     out = tmp_path / "arm.toml"
     r = _run("fit", "--data", str(wpi_file), "-o", str(out), "--backend", BACKEND, "--hold-out", "400",
-             "--report", str(tmp_path / "r.md"))
+             "--report", str(tmp_path / "r.md"), "--friction", "classic")
     assert r.returncode == 0, r.stderr
     assert "held-out data" in r.stdout and "base parameters" in r.stdout and out.exists()
     assert (tmp_path / "r.md").read_text().startswith("# Identification of sim.csv")
@@ -464,7 +465,8 @@ def test_cli_excite(tmp_path):
 
 
 # ---- the identified default parameters (need the real recording, which is not in the repository) ----------
-RECORDING = Path(__file__).resolve().parents[2] / "shared" / "data" / "dvrk-psm-recording" / "one_results.csv"
+RECORDINGS = Path(os.environ.get("DVRK_MODEL_RECORDINGS") or Path(__file__).resolve().parents[2] / "shared" / "data")
+RECORDING = RECORDINGS / "dvrk-psm-recording" / "one_results.csv"
 IDENTIFIED = Path(idf.__file__).resolve().parent.parent / "data" / idf.IDENTIFIED_FILE
 TARGETS = np.array([0.070, 0.150, 0.175])       # issue 12: held-out e_j of a physically consistent fit
 REGENERATE_RTOL = 1e-6                          # the SDP re-solved on the same data (Clarabel's tolerance ~1e-8)

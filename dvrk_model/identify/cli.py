@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import shlex
 import sys
@@ -248,6 +249,9 @@ def _friction(args: argparse.Namespace, arm: PSM, train: Sequence[Samples], bar:
 
 def _cmd_fit(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     _check_outputs(args, ("output", "report", "plot"), [*args.data, args.params])
+    from .._limits import check_limit
+
+    check_limit("identify_folds", args.folds, "--folds")
     bar = _progress(5 + bool(args.tilt), "identify fit")
     recs, samples, options = _recordings(args)
     bar.update()
@@ -364,6 +368,9 @@ def _cmd_calibrate(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     from .calibrate import calibrate
 
     _check_outputs(args, ("output", "report"), [*args.data, args.params])
+    from .._limits import check_limit
+
+    check_limit("identify_folds", args.folds, "--folds")
     bar = _progress(4, "identify calibrate")
     recs, samples, options = _recordings(args)
     if len(samples) > 1:
@@ -444,12 +451,15 @@ def _cmd_predict(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
 
 def _cmd_excite(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     _check_outputs(args, ("output", "plot"), [args.params])
-    if args.periods < 1:
-        raise ValueError(f"--periods must be ≥ 1; got {args.periods}")
+    _check_excite(args)
     arm = _load(args, args.bodies)
+    bar = _progress(max(1, args.random) + args.maxiter, "identify excite")
     exc = optimise_excitation(arm, args.harmonics, args.base_frequency, max_velocity=args.max_velocity,
                               max_acceleration=args.max_acceleration, margin=args.margin, seed=args.seed,
-                              n_random=max(1, args.random), maxiter=args.maxiter, rate=args.rate)
+                              n_random=max(1, args.random), maxiter=args.maxiter, rate=args.rate,
+                              progress=lambda k, n: (setattr(bar, "total", n), bar.update(k - bar.n)))
+    bar.close()
+    _check_excitation_result(exc)
     write_excitation(args.output, exc, args.rate, args.periods, args.tool)
     if args.plot:
         plot_excitation(args.plot, exc, args.rate, args.tool)
@@ -463,6 +473,52 @@ def _cmd_excite(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
         print(f"  {k:<13}" + "".join(f"{j} {x:.3f}  " for j, x in zip(ACTUATED, v)))
     print(f"{args.periods} periods at {args.rate:g} Hz written to {args.output} (dVRK joint values, starts and ends at rest)")
     return 0
+
+
+#: The highest harmonic must stay below this fraction of the file's Nyquist frequency (rate / 2).
+EXCITE_NYQUIST_FRACTION = 0.25
+#: Smallest velocity or acceleration limit an excitation accepts (rad/s, m/s; rad/s², m/s²).
+EXCITE_MIN_LIMIT = 1e-4
+
+
+def _check_excite(args: argparse.Namespace) -> None:
+    """One-line refusals of excitation requests that cannot give a useful trajectory (limits: _limits.py)."""
+    from .._limits import check_limit
+
+    if args.periods < 1:
+        raise ValueError(f"--periods must be ≥ 1; got {args.periods}")
+    if args.harmonics < 2:
+        raise ValueError(f"--harmonics must be ≥ 2; got {args.harmonics}")
+    check_limit("excite_periods", args.periods, "--periods")
+    check_limit("excite_harmonics", args.harmonics, "--harmonics")
+    check_limit("excite_random", args.random, "--random")
+    check_limit("excite_maxiter", args.maxiter, "--maxiter")
+    top = args.harmonics * args.base_frequency
+    if top > EXCITE_NYQUIST_FRACTION * args.rate / 2:
+        raise ValueError(f"--base-frequency {args.base_frequency:g} Hz × --harmonics {args.harmonics} = {top:g} Hz must be "
+                         f"≤ {EXCITE_NYQUIST_FRACTION:g} × the Nyquist frequency of --rate {args.rate:g} Hz "
+                         f"({EXCITE_NYQUIST_FRACTION * args.rate / 2:g} Hz): lower the frequency or raise the rate")
+    rows = args.periods * args.rate / args.base_frequency
+    check_limit("excite_rows", math.ceil(rows), "--periods × --rate / --base-frequency")
+    for name, v in (("--max-velocity", args.max_velocity), ("--max-acceleration", args.max_acceleration)):
+        small = [x for x in v if x < EXCITE_MIN_LIMIT]
+        if small:
+            raise ValueError(f"{name} values must be ≥ {EXCITE_MIN_LIMIT:g} (a trajectory that barely moves identifies "
+                             f"nothing); got {small[0]:g}")
+    if not 0 <= args.margin < 0.5:
+        raise ValueError(f"--margin must be in [0, 0.5); got {args.margin:g}")
+
+
+def _check_excitation_result(exc: Any) -> None:
+    """The trajectory found must be usable: finite condition number, every limit kept."""
+    if not np.isfinite(exc.cond):
+        raise ValueError("the excitation found does not excite every base parameter (cond(W_b) is infinite): "
+                         "widen --max-velocity/--max-acceleration or the effort limits of --params")
+    over = {k: float(np.max(v)) for k, v in exc.ratios.items() if np.max(v) > 1.0 + 1e-6}
+    if over:
+        k, v = next(iter(over.items()))
+        raise ValueError(f"no excitation within the limits: the {k} limit is used {v:.3g}× (e.g. effort limits too small "
+                         "for the arm's gravity: check --params)")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

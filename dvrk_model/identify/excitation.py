@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -198,7 +198,8 @@ def optimise_excitation(arm: PSM, harmonics: int = DEFAULT_HARMONICS, base_frequ
                         *, base: BaseParameters | None = None, terms: Sequence[str] = ACTUATION_TERMS,
                         max_velocity: Any = DEFAULT_MAX_VELOCITY, max_acceleration: Any = DEFAULT_MAX_ACCELERATION,
                         margin: float = DEFAULT_MARGIN, seed: int = 0, n_random: int = 10, maxiter: int = 100,
-                        points: int | None = None, rate: float = WPI_RATE) -> Excitation:
+                        points: int | None = None, rate: float = WPI_RATE,
+                        progress: Callable[[int, int], None] | None = None) -> Excitation:
     """Minimise ``log cond(W_b)`` over a Fourier excitation within the limits (Swevers et al. 1997).
 
     Variables: q0 and the coefficients of ``harmonics`` ≥ 2 harmonics per joint, with the trajectory
@@ -210,6 +211,8 @@ def optimise_excitation(arm: PSM, harmonics: int = DEFAULT_HARMONICS, base_frequ
     (:func:`random_excitation`, seeded). The result is then checked on one period sampled densely
     (≥ :data:`DENSE_POINTS` points and ≥ 4 × ``rate``) and, if a limit is exceeded between the
     optimiser's points, its amplitude is scaled down until every limit holds there.
+    ``progress(done, total)`` is called after each random start and each optimiser iteration
+    (total ``n_random + maxiter``; the optimiser may stop early).
     """
     from scipy.optimize import minimize
 
@@ -230,7 +233,17 @@ def optimise_excitation(arm: PSM, harmonics: int = DEFAULT_HARMONICS, base_frequ
     t_opt = np.arange(n_pts) / (n_pts * f)
     t_dense = _dense_times(f, rate)
     rng = np.random.default_rng(seed)
-    randoms = [random_excitation(arm, L, f, rng, lim, t_dense, t_opt) for _ in range(n_random)]
+    total, done = n_random + maxiter, [0]
+
+    def tick() -> None:
+        done[0] += 1
+        if progress is not None:
+            progress(min(done[0], total), total)
+
+    randoms = []
+    for _ in range(n_random):
+        randoms.append(random_excitation(arm, L, f, rng, lim, t_dense, t_opt))
+        tick()
     random_cond = np.array([excitation_cond(arm, bp, *fourier_trajectory(t_dense, *c, f)) for c in randoms])
     best = randoms[int(np.argmin(random_cond))]
     # free variables of the best random start
@@ -263,6 +276,7 @@ def optimise_excitation(arm: PSM, harmonics: int = DEFAULT_HARMONICS, base_frequ
     kept = {"z": x0 / D, "f": cost(x0 / D)}
 
     def keep_best(z: np.ndarray) -> None:
+        tick()
         if np.min(cons(z)) >= -1e-3:
             fz = cost(z)
             if fz < kept["f"]:

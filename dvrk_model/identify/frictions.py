@@ -29,7 +29,7 @@ __all__ = ["CV_FOLDS", "FrictionChoice", "choose_friction", "cv_scores", "time_b
 
 #: Candidates within this fraction of the best criterion count as equal: the one with the fewest
 #: terms among them is chosen (a superset of the true law scores the same up to noise).
-AUTO_TOLERANCE = 0.01
+AUTO_TOLERANCE = 0.03
 #: Number of contiguous time blocks of the cross-validation (each recording is cut into this many).
 CV_FOLDS = 5
 

@@ -83,14 +83,19 @@ class Fit:
         return with_extended(arm, self.parameters, self.base.extra)
 
 
-def _check_excitation(arm: PSM, qbar: np.ndarray, Wb: np.ndarray, base: BaseParameters) -> tuple[int, float]:
-    """Rank and condition number of the data's base regressor; ValueError if a joint does not move
-    or the data cannot identify every base parameter; a warning if it is badly conditioned."""
+def _check_moving(qbar: np.ndarray) -> None:
+    """ValueError naming the joints that do not move (span below MIN_SPAN)."""
     span = np.ptp(qbar, axis=0)
     still = [f"{ACTUATED[j]} (spans {span[j]:.3g} {UNITS[j]})" for j in range(N_ACTUATED) if span[j] < MIN_SPAN]
     if still:
         raise ValueError(f"the trajectory does not excite the arm: joint {', '.join(still)} does not move; a fit needs "
                          "every joint moving (e.g. `python -m dvrk_model.identify excite`)")
+
+
+def _check_excitation(arm: PSM, qbar: np.ndarray, Wb: np.ndarray, base: BaseParameters) -> tuple[int, float]:
+    """Rank and condition number of the data's base regressor; ValueError if a joint does not move
+    or the data cannot identify every base parameter; a warning if it is badly conditioned."""
+    _check_moving(qbar)
     s = np.linalg.svd(Wb, compute_uv=False)
     rank = int(np.sum(s > s[0] / DATA_COND_MAX))
     if rank < base.rank:
@@ -167,6 +172,7 @@ def identify(arm: PSM, samples: Samples | Sequence[Samples], method: str = "sdp"
         raise ValueError("samples: give at least one recording's samples")
     if any(g.tau is None for g in groups):
         raise ValueError("the samples have no efforts (tau): a fit needs them")
+    _check_moving(np.vstack([g.qbar for g in groups]))
     groups = [g.usable_only() for g in groups]       # stale and saturated samples are left out
     bp = base_parameters(arm, terms) if base is None else base
     if base is not None and not np.array_equal(base.columns, parameter_columns(arm, terms)):
@@ -248,26 +254,49 @@ def _need_cvxpy() -> Any:
 _PSEUDO_BASIS = np.array([pseudo_inertia(e) for e in np.eye(N_BODY_PARAMETERS)])
 
 
-def _bounds(arm: PSM, bp: BaseParameters, terms: Sequence[str]) -> tuple[list[int], list[int], list[tuple[int, int]]]:
-    """Indices into the extended parameters: (held at zero, ≥ 0, (i, k) with π_i + π_k ≥ 0)."""
+#: Velocities [rad/s, rad/s, m/s] up to which the friction law must dissipate (the SDP's friction
+#: constraint): beyond the dVRK's speeds in the recordings (~3 rad/s, ~0.5 m/s).
+DISSIPATION_VELOCITY = friction.DISSIPATION_VELOCITY
+DISSIPATION_POINTS = friction.DISSIPATION_POINTS
+_VELOCITY_LAW = friction.VELOCITY_LAW
+
+
+def _bounds(arm: PSM, bp: BaseParameters, terms: Sequence[str]) -> tuple[list[int], list[int], np.ndarray]:
+    """Constraints on the extended parameters: (indices held at zero, indices ≥ 0, rows G with G π ≥ 0).
+
+    ``armature``, ``coulomb``, ``viscous`` ≥ 0; the friction law of each joint dissipates: ``f_j(v) sign(v) ≥ 0`` for the
+    velocity terms (``coulomb``, ``viscous``, ``coulomb_smooth``, ``viscous_positive``, ``drag``,
+    ``stribeck``) on a grid of ±v up to :data:`DISSIPATION_VELOCITY` (linear in the coefficients;
+    with one term alone it is that coefficient ≥ 0). Position terms and ``offset`` are free."""
     basic, extra = split_terms(terms)
     nb = N_BODY_PARAMETERS * arm.n
     p = len(arm.parameters)
-    zero, nonneg, pair = [], [], []
+    zero, nonneg, rows = [], [], []
     for j in range(N_ACTUATED):
+        where: dict[str, int] = {}
         for t in ACTUATION_TERMS:
             i = nb + len(ACTUATION_TERMS) * j + ACTUATION_TERMS.index(t)
             if t not in basic:
                 zero.append(i)
-            elif t in friction.DISSIPATIVE:
+            elif t in ("armature", "coulomb", "viscous"):       # the package's Actuation requires these ≥ 0
                 nonneg.append(i)
+                if t != "armature":
+                    where[t] = i
+            else:
+                where[t] = i
         for k, t in enumerate(bp.extra):
-            i = p + len(bp.extra) * j + k
-            if t in friction.DISSIPATIVE:
-                nonneg.append(i)
-            elif t == "viscous_positive":       # the viscous coefficient for q̄̇ > 0 is viscous + this ≥ 0
-                pair.append((i, nb + len(ACTUATION_TERMS) * j + ACTUATION_TERMS.index("viscous")))
-    return zero, nonneg, pair
+            where[t] = p + len(bp.extra) * j + k
+        law = [t for t in _VELOCITY_LAW if t in where]
+        if not law:
+            continue
+        for v in friction.dissipation_grid(j):
+            vel = np.zeros(N_ACTUATED)
+            vel[j] = v
+            g = np.zeros(bp.E.shape[1])
+            for t in law:
+                g[where[t]] = friction.basis(t, np.zeros(N_ACTUATED), vel, np.zeros(N_ACTUATED))[j] * np.sign(v)
+            rows.append(g / max(np.max(np.abs(g)), 1e-300))
+    return zero, nonneg, np.array(rows).reshape(-1, bp.E.shape[1])
 
 
 def _sdp(arm: PSM, bp: BaseParameters, Wb: np.ndarray, y: np.ndarray, w: np.ndarray, terms: Sequence[str],
@@ -299,9 +328,11 @@ def _sdp(arm: PSM, bp: BaseParameters, Wb: np.ndarray, y: np.ndarray, w: np.ndar
         seg = pi[N_BODY_PARAMETERS * k:N_BODY_PARAMETERS * (k + 1)]
         J = sum(seg[i] * _PSEUDO_BASIS[i] for i in range(N_BODY_PARAMETERS))
         cons.append(0.5 * (J + J.T) >> eps * np.eye(4))
-    held, nonneg, pair = _bounds(arm, bp, terms)
+    held, nonneg, G = _bounds(arm, bp, terms)
     held = sorted(set(held) | set(zero))
-    cons += [pi[i] == 0 for i in held] + [pi[i] >= 0 for i in nonneg] + [pi[i] + pi[k] >= 0 for i, k in pair]
+    cons += [pi[i] == 0 for i in held] + [pi[i] >= 0 for i in nonneg]
+    if len(G):
+        cons.append(G @ pi >= 0)
     r = bp.E.shape[0]
     fitted = R[:, :r] @ bp.E @ pi + (R[:, r:] @ u if nf else 0)
     data = cp.sum_squares(fitted - z) / rows
@@ -335,8 +366,6 @@ def _sdp(arm: PSM, bp: BaseParameters, Wb: np.ndarray, y: np.ndarray, w: np.ndar
     # the solver's tolerance leaves ~1e-12 where a bound or an equality holds: make those exact
     out[held] = 0.0
     out[nonneg] = np.maximum(out[nonneg], 0.0)
-    for i, k in pair:
-        out[i] = max(out[i], -out[k])
     st = float(stats.solve_time) if stats.solve_time is not None else math.nan
     uv = np.zeros(0) if not nf else np.array(u.value, dtype=float)
     return out, uv, st, f"cvxpy {cp.__version__} + {used}, {stats.num_iters} iterations, status {prob.status}"
