@@ -209,14 +209,15 @@ def targets(psm1: str | None, psm2: str | None, folds: int = 5) -> list[str]:
         short = idf.Recording(rec.q[:2000], rec.qd[:2000], rec.tau[:2000], rec.rate, "first 2000 rows")
         ss = idf.process(short)
         prior = PSM()
-        choice = idf.choose_friction(prior, ss)
-        cal = calibrate(prior, ss, choice.terms)
+        from dvrk_model.identify.cli import CALIBRATE_FRICTION
+
+        cal = calibrate(prior, ss, friction.model_terms(CALIBRATE_FRICTION))
         calibrated = cal.fit.arm(prior)
         bar.update()
         rest = s.index >= 2000
         e_cal, e_full_rest, e_prior = (_score(a, s, rest) for a in (calibrated, full, prior))
         med = np.median(errs, axis=0)
-        lines += [f"  calibrate on the first 2000 rows ({cal.seconds:.1f} s used) from PSM(): friction {choice.model}, "
+        lines += [f"  calibrate on the first 2000 rows ({cal.seconds:.1f} s used) from PSM(): friction {CALIBRATE_FRICTION}, "
                   f"λ = {cal.lam:.3g}, {len(cal.at_prior)} of {cal.fit.base.rank} base parameters left at the prior",
                   f"    on rows 2000…end (not seen): calibrated e = {fmt(e_cal)}; PSM() e = {fmt(e_prior)}",
                   f"    ratio to the full fit's held-out median: {fmt(e_cal / med)} (target ≤ 1.10)",

@@ -299,3 +299,17 @@ def test_clean_simulated_recording_fits_with_the_default_method():
     rec = simulate(truth_arm(), n=6000, noise=False)[0]
     fit = idf.identify(truth_arm(), idf.process(rec), "sdp")
     assert np.all(fit.errors < 0.05)
+
+
+def test_constant_efforts_name_the_recording():
+    rec = simulate(truth_arm(), n=2400)[0]
+    dead = idf.Recording(rec.q, rec.qd, np.zeros_like(rec.tau), rec.rate, "dead.csv")
+    with pytest.raises(ValueError, match=r"^dead\.csv: the efforts of joint yaw, pitch, insertion are constant"):
+        idf.identify(truth_arm(), idf.process(dead), "sdp")
+
+
+def test_subnormal_time_step_names_the_file(tmp_path):
+    p = tmp_path / "t.csv"
+    p.write_text("t,q_yaw,q_pitch,q_insertion\n0,0,0,0.1\n5e-324,0,0,0.1\n1e-323,0,0,0.1\n")
+    with pytest.raises(ValueError, match=r"t\.csv: column t has a time step"):
+        idf.read_recording(p, "csv")

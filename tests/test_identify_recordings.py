@@ -75,8 +75,10 @@ def test_across_arms_calibrate_ten_seconds():
     rec = idf.read_recording(_need(SECOND))
     prior, _ = _default_fit(PSM(g0=dvrk.g0_from_dvrk()), first)
     short = idf.process(idf.Recording(rec.q[:2000], rec.qd[:2000], rec.tau[:2000], rec.rate, "short"))
-    choice = idf.choose_friction(prior, short)
-    cal = idf.calibrate(prior, short, choice.terms)
+    from dvrk_model import friction
+    from dvrk_model.identify.cli import CALIBRATE_FRICTION
+
+    cal = idf.calibrate(prior, short, friction.model_terms(CALIBRATE_FRICTION))
     assert cal.seconds == pytest.approx((2000 - 2 * idf.DEFAULT_EDGE - short.n_stale) / 200.0)
     s = idf.process(rec)
     rest = s.index >= 2000

@@ -39,6 +39,10 @@ from .report import fit_summary, fit_table, plot_excitation, plot_fit, provenanc
 from .solvers import Fit, _sdp, identify, regressor_rows, relative_errors
 
 PROG = "python -m dvrk_model.identify"
+#: calibrate's friction model unless told: the law ``fit --friction auto`` chooses on both shared
+#: recordings (the cross-validation of a 10 s recording is too noisy to choose among 41 parameters:
+#: it picks a poorer law there; measured in the README).
+CALIBRATE_FRICTION = "position"
 
 
 def _friction_arg(text: str) -> str:
@@ -99,8 +103,9 @@ def _add_model(p: argparse.ArgumentParser, default_friction: str = friction.DEFA
     from .._cli import nonneg_int
 
     p.add_argument("--friction", type=_friction_arg, default=default_friction, metavar="MODEL",
-                   help=f"friction model: auto (chosen by cross-validation over time blocks; default), one of "
-                        f"{', '.join(friction.MODELS)}, or a comma-separated list of terms of {', '.join(friction.TERMS)}")
+                   help=f"friction model: auto (chosen by cross-validation over time blocks), one of "
+                        f"{', '.join(friction.MODELS)}, or a comma-separated list of terms of {', '.join(friction.TERMS)} "
+                        f"(default {default_friction})")
     p.add_argument("--terms", type=_terms_arg, default=None, help="the same as --friction with a list of terms (kept "
                    "for old command lines)")
     p.add_argument("--folds", type=nonneg_int, default=CV_FOLDS,
@@ -140,7 +145,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_data(c, several=True)
     c.add_argument("-o", "--output", required=True, metavar="PARAMS.toml", help="parameter file to write")
     c.add_argument("--params", metavar="PRIOR.toml", help="the prior (default: PSM()'s identified parameters)")
-    _add_model(c)
+    _add_model(c, CALIBRATE_FRICTION)
 
     pr = sub.add_parser("predict", help="predict the efforts of a recorded motion")
     _add_data(pr)

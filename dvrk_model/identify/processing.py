@@ -100,6 +100,8 @@ class Samples:
     #: how many of the M samples are stale rows / saturated
     n_stale: int = 0
     n_saturated: int = 0
+    #: the recording's name, for messages
+    source: str = "recording"
 
     def usable_only(self) -> Samples:
         """The samples without the stale and saturated ones."""
@@ -234,7 +236,8 @@ def process(rec: Recording, options: Processing | None = None, *, check: bool = 
     return Samples(full[0][keep], full[1][keep], full[2][keep], tau_bar, keep, rec.rate, rec.n,
                    noise_bandwidth(rec.rate, opt.order, opt.cutoff),
                    states=full if parallel else None, filter=(opt.order, opt.cutoff) if parallel else None,
-                   usable=usable, n_stale=int(np.sum(stale[keep])), n_saturated=int(np.sum(sat[keep])))
+                   usable=usable, n_stale=int(np.sum(stale[keep])), n_saturated=int(np.sum(sat[keep])),
+                   source=rec.source)
 
 
 def stale_rows(rec: Recording) -> np.ndarray:

@@ -152,6 +152,8 @@ def read_recording(path: str | Path, fmt: str = "wpi", rate: float | None = None
             raise ValueError(f"{path}: column t is not uniformly sampled: step {dt[worst]:.6g} s between samples "
                              f"{worst} and {worst + 1}, median {step:.6g} s (resample to a constant rate)")
         t_rate = 1.0 / step
+        if not (math.isfinite(t_rate) and t_rate > 0):
+            raise ValueError(f"{path}: column t has a time step of {step:.3g} s: not a usable sampling rate")
         if rate is not None and abs(t_rate - rate) > RATE_RTOL * rate:
             raise ValueError(f"{path}: --rate {rate:g} Hz contradicts column t ({t_rate:.6g} Hz)")
         rate = t_rate if rate is None else rate

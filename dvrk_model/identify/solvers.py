@@ -83,6 +83,17 @@ class Fit:
         return with_extended(arm, self.parameters, self.base.extra)
 
 
+def _check_efforts(s: Samples) -> None:
+    """ValueError naming the recording if a joint's efforts are constant (zero, saturated flat, …)."""
+    tau = s.tau if s.usable is None else s.tau[s.usable]
+    if tau is None or len(tau) == 0:
+        return
+    flat = [ACTUATED[j] for j in range(N_ACTUATED) if float(np.ptp(tau[:, j])) <= 1e-12 * max(1.0, float(np.max(np.abs(tau[:, j]))))]
+    if flat:
+        raise ValueError(f"{s.source}: the efforts of joint {', '.join(flat)} are constant after processing (a dead "
+                         "channel or a recording without efforts?): nothing to fit")
+
+
 def _check_moving(qbar: np.ndarray) -> None:
     """ValueError naming the joints that do not move (span below MIN_SPAN)."""
     span = np.ptp(qbar, axis=0)
@@ -173,6 +184,8 @@ def identify(arm: PSM, samples: Samples | Sequence[Samples], method: str = "sdp"
     if any(g.tau is None for g in groups):
         raise ValueError("the samples have no efforts (tau): a fit needs them")
     _check_moving(np.vstack([g.qbar for g in groups]))
+    for g in groups:
+        _check_efforts(g)
     groups = [g.usable_only() for g in groups]       # stale and saturated samples are left out
     bp = base_parameters(arm, terms) if base is None else base
     if base is not None and not np.array_equal(base.columns, parameter_columns(arm, terms)):
