@@ -57,6 +57,8 @@ VELOCITY_LAW = ("coulomb", "viscous", "coulomb_smooth", "viscous_positive", "dra
 #: Velocities [rad/s, rad/s, m/s] up to which a friction law must dissipate (beyond the dVRK's
 #: speeds in the shared recordings, ~3 rad/s and ~0.5 m/s).
 DISSIPATION_VELOCITY = np.array([4.0, 4.0, 0.6])
+#: Tolerance of the check, relative to the largest term (an SDP solver meets the constraint to ~1e-8).
+DISSIPATION_RTOL = 1e-6
 #: Points of the grid per sign (log-spaced from 1e-4 of the maximum to it).
 DISSIPATION_POINTS = 40
 
@@ -141,7 +143,7 @@ def dissipation_grid(joint: int) -> np.ndarray:
     return np.concatenate([mag, -mag])
 
 
-def dissipates(laws: Mapping[str, Any], rtol: float = 1e-9) -> np.ndarray:
+def dissipates(laws: Mapping[str, Any], rtol: float = DISSIPATION_RTOL) -> np.ndarray:
     """(3,) True where joint j's velocity law (``laws``: term → coefficients (3,), the terms of
     :data:`VELOCITY_LAW` among them) has ``f_j(v) sign(v) ≥ −rtol · scale`` on :func:`dissipation_grid`."""
     out = np.ones(3, dtype=bool)

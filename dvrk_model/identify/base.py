@@ -110,7 +110,8 @@ def with_extended(arm: PSM, parameters: Any, extra: Sequence[str] = ()) -> PSM:
 
     p = np.asarray(parameters, dtype=float)
     n = len(arm.parameters)
-    out = arm.with_parameters(p[:n])
+    bare = arm._replace(actuation=replace(arm.actuation, extra={})) if arm.actuation.extra else arm
+    out = bare.with_parameters(p[:n])
     ex = p[n:].reshape(N_ACTUATED, len(extra)) if extra else np.zeros((N_ACTUATED, 0))
     return out._replace(actuation=replace(out.actuation, extra={t: ex[:, i] for i, t in enumerate(extra)}))
 
