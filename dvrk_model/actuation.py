@@ -36,6 +36,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from . import friction as _friction
 from ._validate import SCALE_MAX, as_float_array
 
 __all__ = ["Term", "TERMS", "ACTUATION_TERMS", "Actuation", "actuation_regressor"]
@@ -94,11 +95,17 @@ class Actuation:
     viscous=…, offset=…, armature=…)``) or positionally in :data:`TERMS` order; omitted terms
     are zero. ``n`` (default 3, or the length of the given vectors) is the number of actuated
     joints. Immutable; ``act.coulomb`` etc. are read-only arrays.
+
+    ``extra``: optional friction terms beyond these (:data:`dvrk_model.friction.EXTRA_TERMS`: name →
+    coefficients (3,), e.g. ``{"coulomb_smooth": …, "spring": …}``; functions of q̄ and q̄̇), chosen by the
+    identification (``identify fit --friction``); :meth:`PSM.actuator_forces` adds :meth:`extra_forces`.
+    They are not in :attr:`parameters` (:func:`dvrk_model.friction.columns` gives their regressor
+    columns); each joint's whole velocity law (with ``coulomb`` and ``viscous``) must dissipate.
     """
 
-    __slots__ = ("_c", "n")
+    __slots__ = ("_c", "n", "_extra")
 
-    def __init__(self, *args: Any, n: int | None = None, **terms: Any) -> None:
+    def __init__(self, *args: Any, n: int | None = None, extra: Any = None, **terms: Any) -> None:
         if len(args) > len(TERMS):
             raise ValueError(f"Actuation takes at most {len(TERMS)} positional term vectors ({', '.join(ACTUATION_TERMS)}); "
                              f"got {len(args)}")
@@ -125,6 +132,7 @@ class Actuation:
             coefficients[t.name] = arr
         object.__setattr__(self, "_c", coefficients)
         object.__setattr__(self, "n", int(n))
+        object.__setattr__(self, "_extra", _validated_extra({} if extra is None else extra, coefficients, int(n)))
 
     def __getattr__(self, name: str) -> np.ndarray:
         try:
@@ -136,10 +144,27 @@ class Actuation:
         raise AttributeError("Actuation is immutable (build a new one)")
 
     def __reduce__(self) -> tuple[Any, ...]:          # pickle and copy: rebuild from the coefficients
-        return (Actuation, tuple(self._c[t] for t in ACTUATION_TERMS))
+        return (_rebuild, (tuple(self._c[t] for t in ACTUATION_TERMS), self.n, dict(self._extra)))
 
     def __repr__(self) -> str:
-        return "Actuation(" + ", ".join(f"{k}={v.tolist()}" for k, v in self._c.items()) + ")"
+        extra = "".join(f", extra[{k!r}]={v.tolist()}" for k, v in self._extra.items())
+        return "Actuation(" + ", ".join(f"{k}={v.tolist()}" for k, v in self._c.items()) + extra + ")"
+
+    @property
+    def extra(self) -> Any:
+        """The optional friction terms, a read-only ``{name: (3,) coefficients}`` (zero terms dropped)."""
+        return self._extra
+
+    def replace(self, *, extra: Any = None, **terms: Any) -> "Actuation":
+        """A copy with some term vectors (and/or ``extra``) replaced."""
+        values = {**self._c, **terms}
+        return Actuation(n=self.n, extra=dict(self._extra) if extra is None else extra, **values)
+
+    def extra_forces(self, qbar: np.ndarray, qbar_d: np.ndarray) -> np.ndarray:
+        """The forces (..., n) of the :attr:`extra` friction terms at (q̄, q̄̇) (zero without them)."""
+        if not self._extra:
+            return np.zeros(np.broadcast_shapes(np.shape(qbar), np.shape(qbar_d)))
+        return _friction.extra_forces(self._extra, qbar, qbar_d)
 
     @classmethod
     def zeros(cls, n: int) -> "Actuation":
@@ -166,7 +191,7 @@ class Actuation:
 
     @property
     def is_zero(self) -> bool:
-        return not np.any(self.parameters)
+        return not np.any(self.parameters) and not self._extra
 
     @property
     def armature(self) -> np.ndarray:
@@ -197,6 +222,9 @@ class Actuation:
             if t.dissipative:
                 b = t.basis(qbar_d, qbar_d)
                 out = out + self._c[t.name] * (np.abs(qbar_d) if t.basis is _sign else b * qbar_d)
+        vel = {t: c for t, c in self._extra.items() if t in _friction.VELOCITY_LAW}
+        if vel:                   # the velocity-only extra terms (dissipative as a whole law, checked at construction)
+            out = out + _friction.extra_dissipation(vel, np.zeros_like(qbar_d), qbar_d)
         return np.sum(out, axis=-1)
 
 
@@ -211,3 +239,36 @@ def actuation_regressor(qbar_d: np.ndarray, qbar_dd: np.ndarray) -> np.ndarray:
     j = np.arange(n)
     out[..., j, j, :] = np.broadcast_to(terms, batch + terms.shape[-2:])
     return out.reshape(batch + (n, n * len(TERMS)))
+
+
+def _rebuild(coefficients: tuple[np.ndarray, ...], n: int, extra: dict[str, np.ndarray]) -> Actuation:
+    return Actuation(*coefficients, n=n, extra=extra)
+
+
+def _validated_extra(extra: Any, coefficients: dict[str, np.ndarray], n: int) -> Any:
+    """Validated read-only ``{term: coefficients (n,)}`` of extra friction terms (zero ones dropped); the
+    joint's whole velocity law (with coulomb and viscous) must dissipate (:func:`dvrk_model.friction.dissipates`)."""
+    from types import MappingProxyType
+
+    if not hasattr(extra, "items"):
+        raise ValueError(f"Actuation.extra must be a mapping of friction term names to ({n},) coefficients; "
+                         f"got {type(extra).__name__}")
+    out = {}
+    for name, value in extra.items():
+        if name not in _friction.EXTRA_TERMS:
+            raise ValueError(f"Actuation.extra: friction term must be one of {', '.join(_friction.EXTRA_TERMS)}; "
+                             f"got {name!r}")
+        arr = as_float_array(f"Actuation.extra[{name!r}]", value, (n,), max_abs=SCALE_MAX).copy()
+        if np.any(arr):
+            arr.flags.writeable = False
+            out[name] = arr
+    if out:
+        if n != 3:
+            raise ValueError(f"Actuation.extra: the extra friction terms are defined for three actuated joints; got {n}")
+        ok = _friction.dissipates({"coulomb": coefficients["coulomb"], "viscous": coefficients["viscous"], **out})
+        if not np.all(ok):
+            j = int(np.flatnonzero(~ok)[0])
+            raise ValueError(f"Actuation.extra: the friction law of joint {j} ({_CLASSIC_JOINTS[j]}) must dissipate "
+                             f"(f(v)·v ≥ 0 up to {_friction.DISSIPATION_VELOCITY[j]:g} per s); got "
+                             + ", ".join(f"{t} {c[j]:g}" for t, c in out.items()))
+    return MappingProxyType(out)

@@ -361,7 +361,10 @@ class PSM:
             raise ValueError(f"parameters: bodies {bad} are not physically consistent (pseudo-inertia must be "
                              "positive definite: m > 0, inertia about the CoM positive definite, triangle inequality)")
         links = tuple(LinkInertial.from_parameters(pi[k], b.name) for k, b in enumerate(self.bodies))
-        return self._replace(links=links, actuation=Actuation.from_parameters(p[nb:], n=self._m))
+        act = Actuation.from_parameters(p[nb:], n=self._m)
+        if self.actuation.extra:            # the extra friction terms are not in the parameters: kept
+            act = act.replace(extra=self.actuation.extra)
+        return self._replace(links=links, actuation=act)
 
     # ---- kinematics -------------------------------------------------------------------------
     def _qbar(self, qbar: Any, name: str = "qbar") -> np.ndarray:
@@ -530,13 +533,15 @@ class PSM:
         One state on the compiled extension runs its kernel of the same sum (the generated code packs
         this model's actuation coefficients; it exists only when the actuation terms are the ones it knows).
         """
-        if self._single_state is not None:
+        extra = bool(self.actuation.extra)   # extra friction terms (Actuation.extra): not in the generated kernels
+        if self._single_state is not None and not extra:
             out = self._single_state.actuator_forces(qbar, qbar_d, qbar_dd)
             if out is not None:
                 return out
         s = self._states(qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
-        return self._finite("PSM.actuator_forces", lambda: self._evaluator.actuator_forces(
+        out = self._finite("PSM.actuator_forces", lambda: self._evaluator.actuator_forces(
             s["qbar"], s["qbar_d"], s["qbar_dd"], self.actuation), s)
+        return out + self.actuation.extra_forces(s["qbar"], s["qbar_d"]) if extra else out
 
     def forward_dynamics(self, qbar: Any, qbar_d: Any, tau: Any) -> np.ndarray:
         """Accelerations (..., m) that the actuator forces ``tau`` (..., m) produce: the inverse of
@@ -547,11 +552,14 @@ class PSM:
         ``I_a`` and the non-rigid bias ``f(q̄̇)`` of :attr:`actuation` (one state on the compiled
         extension: its LDLᵀ kernel with the same packed coefficients).
         """
-        if self._single_state is not None:
+        extra = bool(self.actuation.extra)
+        if self._single_state is not None and not extra:
             out = self._single_state.forward_dynamics(qbar, qbar_d, tau)
             if out is not None:
                 return out
         s = self._states(qbar=qbar, qbar_d=qbar_d, tau=tau)
+        if extra:                            # the extra friction terms are a bias like the others
+            s["tau"] = s["tau"] - self.actuation.extra_forces(s["qbar"], s["qbar_d"])
         return self._finite("PSM.forward_dynamics", lambda: self._evaluator.forward_dynamics(
             s["qbar"], s["qbar_d"], s["tau"], self.actuation), s)
 

@@ -22,7 +22,7 @@ LAYERS: dict[str, int] = {
     # 0 foundation: input checks, SE(3) helpers, limits, I/O, report rows (numpy and stdlib only)
     "_validate": 0, "se3": 0, "_limits": 0, "_io": 0, "_parse": 0, "_report": 0, "_signals": 0,
     # 1 the arm description (data): arms, bodies, actuation terms, inertials and parameter sets
-    "arm": 1, "model": 1, "actuation": 1, "links": 1,
+    "arm": 1, "model": 1, "actuation": 1, "friction": 1, "links": 1,
     # 2 algorithms: DH kinematics on a tree, Newton–Euler and its regressor, the B, C, g partition
     "dh": 2, "newton_euler": 2, "dynamics": 2, "parameter_layout": 2,
     # 3 evaluators of the rigid-body terms (one registry) and the generated code they run

@@ -552,7 +552,7 @@ def test_identify_fit_and_predict_for_the_si_arm(tmp_path):
     np.savetxt(rec, np.column_stack([t, q, qd, tau]), delimiter=",", comments="",
                header="t,q_yaw,q_pitch,q_insertion,qd_yaw,qd_pitch,qd_insertion,tau_yaw,tau_pitch,tau_insertion")
     common = ["--data", str(rec), "--format", "csv", "--cutoff", "0"]
-    r = _cli("identify", "fit", "--arm", "si", *common, "--method", "ols", "-o", str(fit))
+    r = _cli("identify", "fit", "--arm", "si", *common, "--method", "ols", "--friction", "classic", "--saturation", "0", "-o", str(fit))
     assert r.returncode == 0, r.stderr
     model = load_params(fit)
     assert model.arm.name == "si"
