@@ -140,12 +140,13 @@ def test_the_generated_code_reads_the_one_definition(monkeypatch, tmp_path):
     the committed module is refused (never silently wrong), the hand-written backend sees the change at once,
     and regenerated code (numpy and C) sees it too."""
     from dvrk_model import model
+    from dvrk_model.arm import load_arm
 
     rng = np.random.default_rng(SEED)
     st = _states(rng, 6)
     q, qd, qdd = st["qbar"], st["qbar_d"], st["qbar_dd"]
     before = PSM(backend="newton-euler").rnea(q, qd, qdd)
-    monkeypatch.setattr(model, "PITCH_AXIS_OFFSET", model.PITCH_AXIS_OFFSET + 0.01)
+    monkeypatch.setitem(load_arm("classic").constants, "pitch_axis_offset", model.PITCH_AXIS_OFFSET + 0.01)  # the arm's data
     assert codegen.main(["--check", "--quiet"]) == 1
     with pytest.raises(RuntimeError, match="stale"):
         PSM(backend="generated")
