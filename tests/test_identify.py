@@ -468,7 +468,9 @@ def test_cli_excite(tmp_path):
 RECORDING = recording("dvrk-psm-recording/one_results.csv")
 IDENTIFIED = Path(idf.__file__).resolve().parent.parent / "data" / idf.IDENTIFIED_FILE
 TARGETS = np.array([0.070, 0.150, 0.175])       # issue 12: held-out e_j of a physically consistent fit
-REGENERATE_RTOL = 1e-6                          # the SDP re-solved on the same data (Clarabel's tolerance ~1e-8)
+#: the SDP re-solved on the same data: an interior-point optimum agrees to its tolerance relative to the problem's
+#: scale, not per component (a small base parameter moved 1.2e-7 of its 0.003 between cvxpy 1.9.3 and 1.9.4)
+REGENERATE_RTOL = 1e-6
 
 
 def _identified_or_skip():
@@ -515,7 +517,8 @@ def test_identified_defaults_regenerate(tmp_path):
     again = params.load_params(out)
     samples = idf.process(idf.read_recording(RECORDING))
     base = idf.base_parameters(stored)
-    assert_close(base.beta(again.parameters), base.beta(stored.parameters), rtol=REGENERATE_RTOL, atol=1e-9,
+    beta = base.beta(stored.parameters)
+    assert_close(base.beta(again.parameters), beta, rtol=REGENERATE_RTOL, atol=REGENERATE_RTOL * np.abs(beta).max(),
                  what="base parameters of the regenerated defaults")
     assert_close(idf.predict_samples(again, samples), idf.predict_samples(stored, samples), atol=1e-6,
                  what="predictions of the regenerated defaults")
