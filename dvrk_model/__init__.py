@@ -19,7 +19,7 @@ from .links import LinkInertial, cylinder_inertial, default_links
 from .model import Body, psm_bodies
 from .psm import DEFAULT_G0, DEFAULT_LIMITS, POLAR_CHAIN, PSM, Actuation, Geometry, JointLimits
 
-__version__ = "0.1.0"
+from ._version import __version__  # one place, readable from every layer
 
 __all__ = [
     "PSM", "Geometry", "JointLimits", "Actuation", "DEFAULT_G0", "DEFAULT_LIMITS", "POLAR_CHAIN",

@@ -4,8 +4,8 @@ Every module of ``dvrk_model`` is parsed with :mod:`ast` (not imported): module-
 function-level imports count (a circle through an import inside a function is still a circle);
 imports under ``if TYPE_CHECKING:`` do not. Each module has a layer (:data:`LAYERS`, also in the
 README's "Architecture" section); an import from a module to one of a higher layer fails, and so
-does any cycle of the import graph (within a layer too). The commented :data:`KNOWN_EDGES` are the
-edges of modules other branches are splitting at the time of writing; the integrator empties it.
+does any cycle of the import graph (within a layer too). :data:`KNOWN_EDGES` (an allow-list of
+exceptions) is empty: every module obeys the rule.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ PACKAGE = Path(__file__).resolve().parent.parent / "dvrk_model"
 #: layer of each module (prefix match on the dotted name below ``dvrk_model``; the longest prefix wins)
 LAYERS: dict[str, int] = {
     # 0 foundation: input checks, SE(3) helpers, limits, I/O, report rows (numpy and stdlib only)
-    "_validate": 0, "se3": 0, "_limits": 0, "_io": 0, "_parse": 0, "_report": 0, "_signals": 0,
+    "_validate": 0, "se3": 0, "_limits": 0, "_io": 0, "_parse": 0, "_report": 0, "_signals": 0, "_version": 0,
     # 1 the arm description (data): arms, bodies, actuation terms, inertials and parameter sets
     "arm": 1, "model": 1, "actuation": 1, "friction": 1, "links": 1,
     # 2 algorithms: DH kinematics on a tree, Newton–Euler and its regressor, the B, C, g partition
@@ -42,11 +42,7 @@ LAYER_NAMES = ("foundation", "arm description", "algorithms", "evaluators", "mod
 
 #: Known edges in modules that other branches are splitting (issue 18: codegen/symbolic by `simd`,
 #: mjcf/simulate by `robot`); each is (importer, imported). The integrator empties this list at merge.
-KNOWN_EDGES: set[tuple[str, str]] = {
-    ("mjcf", "simulate"),           # simulate ↔ mjcf: result_from_samples (robot splits mujoco/)
-    ("simulate", "mjcf"),
-    ("identify", "__init__"),       # identify's report reads dvrk_model.__version__ (ident splits identify/)
-}
+KNOWN_EDGES: set[tuple[str, str]] = set()
 
 
 def _modules() -> dict[str, Path]:

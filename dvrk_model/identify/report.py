@@ -148,7 +148,7 @@ def provenance(rec: Recording, fit: Fit, options: Processing, terms: Sequence[st
                held_out: int = 0, command: str = "python -m dvrk_model.identify fit") -> dict[str, Any]:
     """What a parameter file records about how it was identified (never the data itself):
     the recording's file name, ``source`` (where it comes from), method, options, date, ``command``."""
-    from .. import __version__
+    from .._version import __version__
 
     return {
         "recording": Path(rec.source).name, "source": source, "samples": int(rec.n), "rate_hz": float(rec.rate),
