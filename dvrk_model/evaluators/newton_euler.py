@@ -6,12 +6,13 @@ from typing import Any
 
 import numpy as np
 
-from ..dynamics import coriolis, gravity, mass_matrix, regressor, rnea, solve
+from ._actuated import ActuatedFromRigid
+from ..dynamics import coriolis, gravity, mass_matrix, regressor, rnea
 
 __all__ = ["NewtonEuler", "evaluator"]
 
 
-class NewtonEuler:
+class NewtonEuler(ActuatedFromRigid):
     """The rigid-body terms of :mod:`dvrk_model.newton_euler` on ``arm``'s tree, projected with A.
 
     ``arm``: any object with ``tree_model`` (a :class:`dvrk_model.dynamics.TreeModel`), ``A`` and ``c``.
@@ -53,14 +54,6 @@ class NewtonEuler:
     def regressor(self, qbar: np.ndarray, qbar_d: np.ndarray, qbar_dd: np.ndarray) -> np.ndarray:
         return regressor(self._tab(qbar), self._joints, qbar_d @ self._A.T, qbar_dd @ self._A.T, self._g0,
                          self._parents, self._A)
-
-    def actuator_forces(self, qbar: np.ndarray, qbar_d: np.ndarray, qbar_dd: np.ndarray, actuation: Any) -> np.ndarray:
-        return self.rnea(qbar, qbar_d, qbar_dd) + actuation.forces(qbar_d, qbar_dd)
-
-    def forward_dynamics(self, qbar: np.ndarray, qbar_d: np.ndarray, tau: np.ndarray, actuation: Any) -> np.ndarray:
-        B = self.mass_matrix(qbar) + np.diag(actuation.armature)
-        bias = self.rnea(qbar, qbar_d, np.zeros_like(qbar_d)) + actuation.friction(qbar_d)
-        return solve(B, tau - bias)
 
 
 def evaluator(arm: Any, backend: str = "newton-euler") -> NewtonEuler:

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from ..dynamics import solve
+from ._actuated import ActuatedFromRigid
 from ..se3 import rot, trans
 
 __all__ = ["PinocchioEvaluator", "evaluator", "parameters_in_joint_frame"]
@@ -48,7 +48,7 @@ def parameters_in_joint_frame(pi: np.ndarray, T: np.ndarray) -> np.ndarray:
     return np.array([m, *(Rh + m * p), IA[0, 0], IA[0, 1], IA[0, 2], IA[1, 1], IA[1, 2], IA[2, 2]])
 
 
-class PinocchioEvaluator:
+class PinocchioEvaluator(ActuatedFromRigid):
     """Pinocchio on ``arm``'s tree (any object with ``tree_model``, ``A``, ``c``, ``g0``)."""
 
     name = "pinocchio"
@@ -168,14 +168,6 @@ class PinocchioEvaluator:
             return self._A.T @ Yp[self._idx] @ self._M
 
         return self._each(Y, (n, self._M.shape[1]), qbar, qbar_d, qbar_dd)
-
-    def actuator_forces(self, qbar: np.ndarray, qbar_d: np.ndarray, qbar_dd: np.ndarray, actuation: Any) -> np.ndarray:
-        return self.rnea(qbar, qbar_d, qbar_dd) + actuation.forces(qbar_d, qbar_dd)
-
-    def forward_dynamics(self, qbar: np.ndarray, qbar_d: np.ndarray, tau: np.ndarray, actuation: Any) -> np.ndarray:
-        B = self.mass_matrix(qbar) + np.diag(actuation.armature)
-        bias = self.rnea(qbar, qbar_d, np.zeros_like(qbar_d)) + actuation.friction(qbar_d)
-        return solve(B, tau - bias)
 
 
 def evaluator(arm: Any, backend: str = "pinocchio") -> PinocchioEvaluator:
