@@ -105,7 +105,7 @@ __all__ = [
 ]
 
 #: Dynamics backends: the PSM's own evaluators, then the validation simulators.
-BACKENDS = tuple(PSM_BACKENDS) + ("pinocchio", "mujoco")
+BACKENDS = tuple(PSM_BACKENDS) + tuple(b for b in ("pinocchio", "mujoco") if b not in PSM_BACKENDS)
 CONTROLLERS = ("none", "gravity", "pd", "ctc")
 METHODS = ("DOP853", "RK45", "RK23", "Radau", "BDF", "LSODA")
 #: Most stick, slip and velocity-reversal events of one run (then it stops, unsuccessful).

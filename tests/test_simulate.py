@@ -105,7 +105,7 @@ def _trapezoid(t, p):
 # ---- the one definition ---------------------------------------------------------------------
 def test_backend_names_come_from_the_psm_backends():
     assert BACKENDS[:len(B.BACKENDS)] == B.BACKENDS
-    assert set(BACKENDS) - set(B.BACKENDS) == {"pinocchio", "mujoco"}
+    assert set(BACKENDS) - set(B.BACKENDS) == {"mujoco"}            # "pinocchio" is a PSM backend too (evaluators)
     assert len(BACKENDS) == len(set(BACKENDS))
 
 
