@@ -993,7 +993,7 @@ _WORDS = st.one_of(st.sampled_from(["-1e-3", "1e999", "-inf", "nan", "0", "-0", 
 VALID_ARGV = {"dvrk_model.check": [], "dvrk_model.urdf": ["-o", "x.urdf"], "dvrk_model.simulate": [],
               "dvrk_model.codegen": [], "dvrk_model.symbolic": [], "dvrk_model.draw": ["-o", "x.png"],
               "dvrk_model.robots": [], "dvrk_model.identify": ["excite", "-o", "x.csv"],
-              "dvrk_model.mjcf": ["-o", "x.xml"], "dvrk_model.estimate": ["--help"]}
+              "dvrk_model.mjcf": ["-o", "x.xml"], "dvrk_model.estimate": ["--data", "x.csv", "-o", "y.csv"]}
 
 
 def _vocabulary(module: str, monkeypatch) -> list[str]:

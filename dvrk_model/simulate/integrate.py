@@ -272,6 +272,7 @@ def simulate(psm: PSM, controller: Callable[[float, np.ndarray, np.ndarray], Any
     it; they do not change the motion. Coulomb friction: see the module docstring
     (velocity zeros located as events, sticking by Filippov's sliding field).
 
+    >>> from dvrk_model.simulate import ZeroTorque
     >>> arm = PSM(g0=(0, 0, 0))
     >>> r = simulate(arm, ZeroTorque(), [0, 0, 0.1], [0.5, 0, 0], duration=0.2, progress=False)
     >>> bool(r.energy_drift < 1e-10), r.violations
