@@ -91,7 +91,18 @@ def _has_complex(arr: np.ndarray) -> bool:
 
 
 def _to_float(name: str, value: Any, expected: str) -> np.ndarray:
-    """``value`` as a float64 array; ValueError (never OverflowError, TypeError or a ComplexWarning)."""
+    """``value`` as a float64 array; ValueError (never OverflowError, TypeError or a ComplexWarning).
+
+    Refused besides: ``None``, text (strings are not numbers here, even ``"0.4"``), and masked arrays
+    with masked entries (numpy would compute through the mask's hidden values)."""
+    if value is None:
+        raise ValueError(f"{name} must be a real array of shape {expected}; got None")
+    if isinstance(value, np.ma.MaskedArray):
+        n_masked = int(np.ma.count_masked(value))
+        if n_masked:
+            raise ValueError(f"{name} has {n_masked} masked entr{'y' if n_masked == 1 else 'ies'}: fill them "
+                             "(numpy.ma.filled) or drop those rows; a masked array is not read through its mask")
+        value = np.ma.getdata(value)
     if isinstance(value, np.ndarray) and value.dtype == np.float64:
         return value
     try:
@@ -99,6 +110,8 @@ def _to_float(name: str, value: Any, expected: str) -> np.ndarray:
     except (TypeError, ValueError, OverflowError) as exc:   # ragged nesting, unconvertible objects
         raise ValueError(f"{name} must be a real array of shape {expected}; got {brief(value)} "
                          f"({one_line(str(exc))})") from None
+    if raw.dtype.kind in "USO" and any(isinstance(x, (str, bytes)) for x in np.ravel(raw)[:1000]):
+        raise ValueError(f"{name} must be a real array of shape {expected} (numbers, not text); got {brief(value)}")
     if _has_complex(raw):
         raise ValueError(f"{name} must be real; got a complex value ({brief(value)}): pass the real part "
                          "explicitly if that is what you mean")
@@ -172,6 +185,8 @@ def as_finite_scalar(name: str, value: Any, *, max_abs: float | None = None) -> 
         value = value.reshape(()).item() if value.dtype != object else value.reshape(())[()]
     if isinstance(value, (complex, np.complexfloating)):
         raise ValueError(f"{name} must be a real number; got the complex number {value!r}")  # noqa: TRY004
+    if isinstance(value, (str, bytes)) or value is None:
+        raise ValueError(f"{name} must be a real number; got {brief(value)}")   # "0.4" is text, not a length
     try:
         with np.errstate(all="ignore"):
             x = float(value)

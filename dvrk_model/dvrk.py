@@ -202,8 +202,10 @@ def affine_map(tool: str | None = None, *, tool_length: float | None = None,
 
 
 def _vectors(m: int, **arrays: Any) -> dict[str, np.ndarray | None]:
-    """Validate (..., m) arrays (None passes through); their batch shapes must broadcast."""
-    out = {k: None if v is None else as_float_array(k, v, (m,), batch=True) for k, v in arrays.items()}
+    """Validate (..., m) arrays (None passes through, except for the first: the positions or efforts
+    themselves); their batch shapes must broadcast."""
+    first = next(iter(arrays))
+    out = {k: None if (v is None and k != first) else as_float_array(k, v, (m,), batch=True) for k, v in arrays.items()}
     given = {k: (v, 1) for k, v in out.items() if v is not None}
     if len(given) > 1:
         batch_shape(**given)

@@ -35,7 +35,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ._validate import as_float_array, batch_shape, finite_result
+from ._validate import SCALE_MAX, as_float_array, batch_shape, finite_result
 from .actuation import ACTUATION_TERMS, Actuation, actuation_regressor
 from .arm import Arm, ArmGeometry, Body, Geometry, JointLimits, _number, coupling_matrix, evaluate, load_arm, offsets
 from .dh import Chain, DHRow, Tree, frame_jacobian
@@ -354,6 +354,9 @@ class PSM:
         """The same arm with other :attr:`parameters` (p,); ValueError unless every body is physically
         consistent (pseudo-inertia positive definite) and coulomb, viscous, armature ≥ 0."""
         p = as_float_array("parameters", parameters, (len(self.parameter_names),))
+        if p.size and np.abs(p).max() > SCALE_MAX:        # named by the user's parameter name
+            k = int(np.argmax(np.abs(p)))
+            raise ValueError(f"parameters: {self.parameter_names[k]} must have magnitude <= {SCALE_MAX:g}; got {p[k]:g}")
         nb = N_BODY_PARAMETERS * self.n
         pi = p[:nb].reshape(self.n, N_BODY_PARAMETERS)
         bad = [b.name for b, ok in zip(self.bodies, np.atleast_1d(is_physical(pi))) if not ok]

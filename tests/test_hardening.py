@@ -54,6 +54,7 @@ from dvrk_model._io import (
     read_text_limited,
     sigint_deferred,
 )
+from dvrk_model import PSM, dvrk
 from dvrk_model._limits import LIMITS, MiB, check_limit, limit, limit_value, limits_table
 from dvrk_model._parse import key_path, load_document, loads_document
 from dvrk_model._validate import (
@@ -1442,3 +1443,23 @@ def test_recordings_come_from_the_environment_variable(tmp_path, monkeypatch):
     assert recording("dvrk-psm-recording/one_results.csv") == tmp_path / "dvrk-psm-recording" / "one_results.csv"
     monkeypatch.delenv("DVRK_MODEL_RECORDINGS")
     assert recordings_dir() == ROOT.parent / "shared" / "data"
+
+
+# ---- issue 23, "Library": one validation path with named ValueErrors ------------------------------------
+@pytest.mark.parametrize("call, message", [
+    (lambda: dvrk.joints_from_dvrk(None), "q must be a real array of shape (..., 3); got None"),
+    (lambda: dvrk.joints_to_dvrk(None), "qbar must be a real array of shape (..., 3); got None"),
+    (lambda: dvrk.joints_from_dvrk([0, 0, 0], tool_length="0.4"), "tool_length must be a real number; got '0.4'"),
+    (lambda: dvrk.joints_from_dvrk(["0.1", "0", "0"]), "(numbers, not text)"),
+    (lambda: PSM().rnea(np.ma.masked_invalid([np.nan, 0, 0]), [0, 0, 0], [0, 0, 0]), "qbar has 1 masked entry"),
+    (lambda: PSM().with_parameters(PSM().parameters * 1e300), "parameters: pitch_end.m must have magnitude"),
+])
+def test_library_inputs_get_a_named_value_error(call, message):
+    with pytest.raises(ValueError) as info:
+        call()
+    assert message in str(info.value) and "\n" not in str(info.value), str(info.value)
+
+
+def test_a_masked_array_without_masked_entries_is_its_data():
+    q = np.array([0.1, -0.2, 0.05])
+    assert np.array_equal(PSM().rnea(np.ma.masked_invalid(q), np.zeros(3), np.zeros(3)), PSM().rnea(q, np.zeros(3), np.zeros(3)))
