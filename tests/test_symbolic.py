@@ -169,10 +169,10 @@ def test_substituted_equations_equal_psm():
 
 def test_derivation_follows_the_definition(monkeypatch):
     """The cache is keyed by the bodies: a changed DH constant is derived afresh and shows in τ̄."""
-    from dvrk_model import model
+    from dvrk_model.arm import load_arm
 
     before = S.derive("dvrk")
-    monkeypatch.setattr(model, "PITCH_AXIS_OFFSET", 0.04)
+    monkeypatch.setitem(load_arm("classic").constants, "pitch_axis_offset", 0.04)   # the arm's data
     after = S.derive("dvrk")
     assert after is not before and after.symbols.bodies[5].d == 0.04
     assert S.derive("notes").symbols.bodies == S.make_symbols("notes").bodies    # the chain does not have it
