@@ -143,11 +143,6 @@ class TreeModel:
     def n(self) -> int:
         return self.tree.n
 
-    @property
-    def chain(self) -> Tree:
-        """Deprecated alias of :attr:`tree` (kept for modules not yet renamed)."""
-        return self.tree
-
     def _state(self, **arrays: Any) -> dict[str, np.ndarray]:
         out = {k: as_float_array(k, v, (self.n,), batch=True) for k, v in arrays.items()}
         batch_shape(**{k: (v, 1) for k, v in out.items()})

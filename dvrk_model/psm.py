@@ -192,16 +192,6 @@ class PSM:
         #: argument is one finite state and the result is finite: then the validated path runs), else None
         self._single_state = getattr(self._evaluator, "single", None)
 
-    @property
-    def full(self) -> TreeModel:
-        """Deprecated alias of :attr:`tree_model`."""
-        return self.tree_model
-
-    @property
-    def _ev(self) -> Any:
-        """Deprecated alias of ``_evaluator`` (scripts/bench_dynamics.py, tests/test_codegen.py use it)."""
-        return self._evaluator
-
     # ---- construction helpers -------------------------------------------------------------
     @staticmethod
     def _arm(arm: Any, bodies: Any) -> Arm:

@@ -245,7 +245,7 @@ def random_states(arm: Any, n: int, seed: int) -> tuple[np.ndarray, np.ndarray, 
 
 
 def _tag(arm: Any) -> str:
-    return "compiled" if getattr(arm._ev, "compiled", False) else ("numpy" if arm.backend == "generated" else arm.backend)
+    return "compiled" if getattr(arm._evaluator, "compiled", False) else ("numpy" if arm.backend == "generated" else arm.backend)
 
 
 # ---- the benchmark --------------------------------------------------------------------------------
@@ -321,7 +321,7 @@ def run(sizes: tuple[int, ...], *, seed: int, urdf: Path | None, loop_cap: int, 
                 us, k = time_loop(getattr(default, fname), [s[sel] for s in states], n, loop_cap, **kw)
                 add(Row(f"{name}.{fname}, Python loop", fname, n, us, k))
             if ext is not None:
-                one = default._ev.single
+                one = default._evaluator.single
                 us, k = time_loop(one.rnea, states, n, loop_cap, **kw)
                 add(Row("compiled single-state kernel .rnea (no PSM validation), Python loop", "rnea", n, us, k))
             batched = (("rnea", (q, v, a)), ("mass_matrix", (q,)), ("regressor", (q, v, a)), ("gravity", (q,)),
@@ -649,7 +649,7 @@ def casadi_rnea(ca: Any, arm: Any, qb: Any, qbd: Any, qbdd: Any, g0: np.ndarray,
     map ``q = A q̄ + c`` and the bodies' 10 standard parameters; returns τ̄ = Aᵀ τ (rigid body).
     ``shared_trig``: the cos/sin of the joint angles from cos/sin of q̄ (the addition formulas)."""
     A, c = np.asarray(arm.A, dtype=float), np.asarray(arm.c, dtype=float)
-    pi = np.asarray(arm.full.parameters, dtype=float)
+    pi = np.asarray(arm.tree_model.parameters, dtype=float)
     cs = [(ca.cos(qb[j]), ca.sin(qb[j])) for j in range(3)] if shared_trig else None
     z0 = ca.DM([0, 0, 1])
     W, WD, PDD, R_, T_, F, N = [], [], [], [], [], [], []

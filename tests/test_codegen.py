@@ -441,7 +441,7 @@ sys.meta_path.insert(0, Hide())
 warnings.simplefilter("always")
 from dvrk_model import PSM
 a, b = PSM(), PSM(bodies="notes")
-print(a.backend, a._ev.compiled, b._ev.compiled, float(a.rnea([0.1, 0.2, 0.1], [0, 0, 0], [0, 0, 0])[2]))
+print(a.backend, a._evaluator.compiled, b._evaluator.compiled, float(a.rnea([0.1, 0.2, 0.1], [0, 0, 0], [0, 0, 0])[2]))
 """
 
 

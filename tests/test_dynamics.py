@@ -94,8 +94,8 @@ def test_tree_mass_matrix_from_jacobians(backend):
         tree = arm.tree_model
         for qb in _state(rng, 8)[0]:
             q = arm.joint_map(qb)
-            F = tree.chain.frames(q)
-            B_jac = _mass_from_jacobians(F, lambda i: _tree_jacobian(F, tree.chain, i), tree.links)
+            F = tree.tree.frames(q)
+            B_jac = _mass_from_jacobians(F, lambda i: _tree_jacobian(F, tree.tree, i), tree.links)
             assert_close(tree.mass_matrix(q), B_jac, atol=EXACT, what=f"B ({arm.n} joints) NE vs Jacobians")
             assert_close(arm.mass_matrix(qb), arm.A.T @ B_jac @ arm.A, atol=EXACT, what="B̄ = Aᵀ B A")
 

@@ -100,9 +100,9 @@ def test_rnea_runs_on_sympy_objects_and_agrees():
     sympy = __import__("pytest").importorskip("sympy")
     arm = _polar()
     q, qd, qdd = np.array([0.3, -0.7, 0.12]), np.array([0.5, 1.1, -0.2]), np.array([1.0, -2.0, 0.3])
-    tab = arm.chain.table(q)
+    tab = arm.tree.table(q)
     obj = lambda x: np.array(np.asarray(x, dtype=float).tolist(), dtype=object)  # noqa: E731
-    tau = rnea(np.vectorize(sympy.Float, otypes=[object])(tab), arm.chain.joints, obj(qd), obj(qdd),
+    tau = rnea(np.vectorize(sympy.Float, otypes=[object])(tab), arm.tree.joints, obj(qd), obj(qdd),
                obj(arm.parameters), obj(arm.g0))
     assert tau.dtype == object
     assert_close(np.array(tau, dtype=float), arm.rnea(q, qd, qdd), atol=EXACT, what="sympy vs float NE")

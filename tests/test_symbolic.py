@@ -84,7 +84,7 @@ def test_parameter_symbols_follow_psm_parameter_names(bodies):
     arm = PSM(bodies=bodies, backend="newton-euler")
     assert s.names == parameter_names(bodies) == GEOMETRY_NAMES + arm.parameter_names + G0_NAMES
     assert len(s.linear) == N_BODY_PARAMETERS * arm.n + 4 * N_ACTUATED == len(arm.parameters)
-    assert s.n == arm.n and s.joints == arm.full.chain.joints and s.parents == arm.full.chain.parents
+    assert s.n == arm.n and s.joints == arm.tree_model.tree.joints and s.parents == arm.tree_model.tree.parents
     assert np.array_equal(np.array(s.A, dtype=float), arm.A)
     assert s.pi.shape == (arm.n, N_BODY_PARAMETERS) and s.pi[1, 0] == s["pitch_back.m"]
     assert s["yaw.coulomb"].name == "yaw_coulomb" and s.actuation("armature")[2] == s["insertion.armature"]

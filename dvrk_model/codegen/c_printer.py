@@ -20,6 +20,17 @@ _C_OUT = {"rnea": "tau", "gravity": "g", "velocity_term": "h", "mass_matrix": "B
           "regressor": "Y", "actuator_forces": "tau", "forward_dynamics": "qbar_dd"}
 
 
+def _small_power(printer: Any, expr: Any) -> str | None:
+    """``x**2 … x**4`` as products and ``x**-1`` as ``1.0/x`` (the C and vector printers' one rule), else None."""
+    n = expr.exp
+    if n.is_Integer and 2 <= int(n) <= 4:
+        base = printer.parenthesize(expr.base, 100)
+        return "(" + "*".join([base] * int(n)) + ")"
+    if n.is_Integer and int(n) == -1:
+        return f"(1.0/{printer.parenthesize(expr.base, 100)})"
+    return None
+
+
 def _c_printer() -> Any:
     from sympy.printing.c import C99CodePrinter
 
@@ -27,13 +38,8 @@ def _c_printer() -> Any:
         """C99 with small integer powers as products, exact-ratio constants and sign as comparisons."""
 
         def _print_Pow(self, expr: Any) -> str:
-            n = expr.exp
-            if n.is_Integer and 2 <= int(n) <= 4:
-                base = self.parenthesize(expr.base, 100)
-                return "(" + "*".join([base] * int(n)) + ")"
-            if n.is_Integer and int(n) == -1:
-                return f"(1.0/{self.parenthesize(expr.base, 100)})"
-            return super()._print_Pow(expr)
+            out = _small_power(self, expr)
+            return super()._print_Pow(expr) if out is None else out
 
         def _print_Symbol(self, expr: Any) -> str:
             return _C_RENAME.get(expr.name, expr.name)

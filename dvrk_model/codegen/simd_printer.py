@@ -20,7 +20,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from .c_printer import _C_RENAME, _c_macro
+from .c_printer import _C_RENAME, _c_macro, _small_power
 from .generator import _Code, _definition, _state_symbols
 from .python_printer import template
 
@@ -38,13 +38,10 @@ def _printer(angles: set[Any]) -> Any:
         """C on vector types: products for small powers, sign and cos/sin of the state angles by name."""
 
         def _print_Pow(self, expr: Any) -> str:
-            n = expr.exp
-            if n.is_Integer and 2 <= int(n) <= 4:
-                base = self.parenthesize(expr.base, 100)
-                return "(" + "*".join([base] * int(n)) + ")"
-            if n.is_Integer and int(n) == -1:
-                return f"(1.0/{self.parenthesize(expr.base, 100)})"
-            raise RuntimeError(f"codegen: the vector printer has no power {expr}")
+            out = _small_power(self, expr)
+            if out is None:
+                raise RuntimeError(f"codegen: the vector printer has no power {expr}")
+            return out
 
         def _print_Symbol(self, expr: Any) -> str:
             return _C_RENAME.get(expr.name, expr.name)
