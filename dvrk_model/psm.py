@@ -437,13 +437,23 @@ class PSM:
             batch_shape(**{k: (v, 1) for k, v in out.items()})
         return out
 
-    def _finite(self, what: str, compute: Any, states: dict[str, np.ndarray]) -> np.ndarray:
-        """Run ``compute()`` without floating-point warnings; ValueError (naming the inputs) unless finite."""
+    def _finite(self, what: str, compute: Any, states: dict[str, np.ndarray], checked: Any = None) -> np.ndarray:
+        """Run ``compute()`` without floating-point warnings; ValueError (naming the inputs) unless finite.
+
+        ``checked()``, if given and true after the computation, says the evaluator's kernel has already
+        checked every entry (it raises OverflowError otherwise): no second pass over the result.
+        """
         try:
             with np.errstate(all="ignore"):
                 out = compute()
-        except (OverflowError, FloatingPointError):      # the generated code's math path
+        except (OverflowError, FloatingPointError):      # the generated code's math path, or a checking kernel
             out = np.full(self._m, np.inf)
+        else:
+            if checked is not None and checked():
+                return out
+            arr = np.asarray(out)
+            if arr.dtype != object and np.isfinite(arr).all():   # the common case: no message to build
+                return out
         return finite_result(what, out, **states, g0=self.g0, parameters=self.parameters)
 
     def rnea(self, qbar: Any, qbar_d: Any, qbar_dd: Any) -> np.ndarray:
@@ -507,17 +517,20 @@ class PSM:
             if out is not None:
                 return out
         s = self._states(qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
+        checked = False
 
         def compute() -> np.ndarray:
+            nonlocal checked
             Y = self._evaluator.regressor(s["qbar"], s["qbar_d"], s["qbar_dd"])
             if Y.shape[-1] == len(self.parameter_names):     # the evaluator computed the actuation columns too
+                checked = "regressor" in getattr(self._evaluator, "finite_checked", ())
                 return Y
             act = actuation_regressor(s["qbar_d"], s["qbar_dd"])
             batch = np.broadcast_shapes(Y.shape[:-2], act.shape[:-2])
             return np.concatenate([np.broadcast_to(Y, batch + Y.shape[-2:]),
                                    np.broadcast_to(act, batch + act.shape[-2:])], axis=-1)
 
-        return self._finite("PSM.regressor", compute, s)
+        return self._finite("PSM.regressor", compute, s, checked=lambda: checked)
 
     def actuator_forces(self, qbar: Any, qbar_d: Any, qbar_dd: Any) -> np.ndarray:
         """What the motors supply (..., m): ``τ̄ + Σ_t c_t basis_t(q̄̇, q̄̈)`` — today

@@ -13,7 +13,7 @@ in [−1, 1]), in µs per state. Pinocchio reads the URDF of the same arm,
 mapped to Pinocchio's configurations beforehand, outside the timed loops):
 
 - ``pin.rnea`` and ``pin.crba`` (``Convention.WORLD``: the pin 4.1.0 mimic workaround
-  of SPEC §10) called in a Python loop on the mimic reading (nq = 3);
+  of docs/model.md §14) called in a Python loop on the mimic reading (nq = 3);
 - ``pin.rneaInParallel`` on a ``pin.ModelPool`` (1 thread and all cores; it is right on
   mimic joints), and ``pin.abaInParallel``, which crashes the process on mimic joints in
   pin 4.1.0 (run in a subprocess: reported, not timed). Pinocchio 4.1 has no parallel
@@ -27,7 +27,7 @@ mapped to Pinocchio's configurations beforehand, outside the timed loops):
   compiled single-state kernel without PSM's input validation (what a fast path in ``PSM``
   costs); the numpy path of the generated code on a batch; the compiled batch on one thread.
 
-The head-to-head (issue 22; skipped by ``--quick``, alone with ``--peer-only``): at N = 10 000 on
+The head-to-head (skipped by ``--quick``, alone with ``--peer-only``): at N = 10 000 on
 one thread, CPU time, medians of interleaved rounds, the package's batched kernels on every vector
 path of the extension (``scalar``, ``baseline``, ``avx2``, ``avx512`` as the CPU runs them) against
 the CasADi peer — a textbook recursive Newton–Euler of the same tree in CasADi SX built from the
@@ -63,9 +63,15 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+# One BLAS thread: the timed code makes no BLAS call, but OpenBLAS's idle threads spin for a while after
+# any numpy call that used them, and the process-wide CPU clock the head-to-head reads would charge that
+# spinning to whichever contender runs next (seen: 7 % of a profile of the batched rnea).
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
-from dvrk_model._cli import OneLineParser, nonneg_int
+import numpy as np  # noqa: E402  (after the thread settings)
+
+from dvrk_model._cli import OneLineParser, nonneg_int  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 FULL_SIZES = (1, 100, 10_000, 100_000)
@@ -434,7 +440,7 @@ def _default_name(rows: list[Row], fname: str, kind: str) -> str | None:
 
 
 def targets(rows: list[Row]) -> list[dict[str, Any]]:
-    """The targets of issue 15, each with the numbers it was judged on (ratios within this run)."""
+    """The targets against Pinocchio, each with the numbers it was judged on (ratios within this run)."""
     out: list[dict[str, Any]] = []
     par = [r for r in rows if r.name.startswith("pin.rneaInParallel") and r.us is not None]
     n_par = max((int(re.search(r"\((\d+) thread", r.name).group(1)) for r in par), default=0)
@@ -497,7 +503,7 @@ def ops_rows(rows: list[Row], machine: dict[str, Any], cores: int, ext: Any) -> 
     return out
 
 
-# ---- the head-to-head: CasADi's generated C, Pinocchio, the machine's peak (issue 22) -------------
+# ---- the head-to-head: CasADi's generated C, Pinocchio, the machine's peak ------------------------
 #: states of the head-to-head batch, its interleaved rounds
 PEER_N = 10_000
 PEER_ROUNDS = 9
@@ -802,6 +808,10 @@ def head_to_head(arm: Any, *, n: int = PEER_N, rounds: int = PEER_ROUNDS, seed: 
                 ext.set_simd(path)
                 return fn(*args)
             calls[f"PSM().{fname} [{path}]"] = (fname, call)
+    p_cols = len(arm.parameters)
+    # what writing the regressor's output costs by itself: a new (N, m, p) array filled, as PSM.regressor
+    # allocates and writes one (the regressor's floor at this N: no kernel can store its result faster)
+    calls[STORE_FLOOR] = ("store", lambda: np.empty((n, len(arm.joint_names), p_cols)).fill(0.0))
     tmp = tempfile.TemporaryDirectory(prefix="dvrk_bench_")
     work = Path(tmp.name)
     try:
@@ -869,8 +879,12 @@ def head_to_head(arm: Any, *, n: int = PEER_N, rounds: int = PEER_ROUNDS, seed: 
     return out
 
 
+#: the head-to-head row that times writing the regressor's output alone
+STORE_FLOOR = "regressor's output written alone (ndarray.fill)"
+
+
 def peer_targets(h2h: dict[str, Any], peak: dict[str, Any]) -> list[dict[str, Any]]:
-    """Issue 22's targets judged on one run's medians."""
+    """The head-to-head's targets judged on one run's medians."""
     rows, out = h2h.get("rows", {}), []
     best = h2h.get("paths", ["scalar"])[-1]
     for fname in ("rnea", "mass_matrix"):
@@ -889,6 +903,11 @@ def peer_targets(h2h: dict[str, Any], peak: dict[str, Any]) -> list[dict[str, An
         ratio = today["median_us"] / mine["median_us"]
         out.append({"target": "batched regressor >= 5x faster than today's (the scalar C loop, 1 thread)",
                     "ratio": ratio, "met": ratio >= 5})
+        floor = rows.get(STORE_FLOOR)
+        if floor:
+            out.append({"target": "  its bound at this N: today's time / that of writing the output alone (ndarray.fill), "
+                                  "the ratio of a kernel that computed for free", "ratio": today["median_us"] / floor["median_us"],
+                        "met": True, "info": True})
     return out
 
 
@@ -920,7 +939,8 @@ def format_head_to_head(h2h: dict[str, Any], peak: dict[str, Any]) -> list[str]:
         lines.append("  measured peak of one core (GFLOP/s, independent mul+add chains): "
                      + ", ".join(f"{k} {v:.1f}" for k, v in peak["gflops"].items()))
     for t in peer_targets(h2h, peak):
-        lines.append(f"  [{'met' if t['met'] else 'NOT met'}] {t['target']}: {t['ratio']:.3g}")
+        mark = "     " if t.get("info") else f"[{'met' if t['met'] else 'NOT met'}]"
+        lines.append(f"  {mark} {t['target']}: {t['ratio']:.3g}")
     lines += [f"  note: {s}" for s in h2h.get("notes", [])]
     return lines
 
@@ -952,7 +972,7 @@ def format_report(report: Report) -> str:
     lines += ["", "Agreement of the timed functions (max abs difference):"]
     lines += [f"  {k}: {v:.2e}" for k, v in report.agreement.items()]
     lines += format_head_to_head(report.head_to_head, report.peak) if report.head_to_head else []
-    lines += ["", "Targets of issue 15 (against Pinocchio):"]
+    lines += ["", "Targets against Pinocchio (batched, N = 10,000):"]
     lines += [f"  [{'met' if t['met'] else 'NOT met'}] {t['target']}: {t['row']}: ratio {t['ratio']:.3g}"
               for t in report.targets] or [f"  (not evaluated: Pinocchio rows or N ≥ {TARGET_N:,} missing; run without --quick)"]
     lines += ["", "Arithmetic per state (operations counted in the generated code) and the rate achieved:"]

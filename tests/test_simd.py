@@ -4,8 +4,8 @@ choice of the vector path, threads, and the non-finite checks (issue 22).
 The reference of every vector path is the compiled scalar kernel of the same function (the
 extension's ``"scalar"`` path: one state at a time, the code a single call runs), which
 tests/test_codegen.py and tests/test_batched.py compare with the hand-written Newton–Euler and
-with Pinocchio. The vector code computes the same cse'd expressions with a different rounding
-(FMA contraction on the AVX2/AVX-512 paths, a polynomial sin/cos), so the agreement is to
+with Pinocchio. The vector code computes the same cse'd expressions in the same order (no FMA contraction); only
+its sin/cos (a polynomial) rounds differently, so the agreement is to
 :data:`SIMD_RTOL` of each state's output magnitude (its largest entry), not bitwise.
 Random states are seeded; batch sizes that are not multiples of the vector width (1, 7, 8, 9,
 1023) exercise the spare lanes of the last block.
@@ -253,3 +253,60 @@ def test_casadi_peer_is_the_same_function():
             got = bench["_peer_call"](dll, name, nout, *states)().reshape(ref.shape)
             assert np.abs(got - ref).max() <= 1e-12 * max(1.0, np.abs(ref).max()), name
     assert info["ops"]["peer_rnea_shared_trig"]["trig"] < info["ops"]["peer_rnea"]["trig"]
+
+
+#: the compiled regressor against the hand-written Newton–Euler's, per state, relative to its largest entry
+#: (two float64 algorithms: the cse'd closed form and the recursion on the columns)
+REGRESSOR_RTOL = 1e-12
+
+
+def _arms_on_the_extension() -> list[tuple[PSM, PSM]]:
+    """(compiled, hand-written) pairs of PSM() (every column of the generated tree) and of the notes'
+    chain (a prefix of the tree: the extension selects the arm's columns), where they compile."""
+    pairs = [(PSM(bodies=b), PSM(bodies=b, backend="newton-euler")) for b in ("dvrk", "notes")]
+    return [(a, ne) for a, ne in pairs if a.backend == "compiled"]
+
+
+@needs_ext
+def test_regressor_checks_its_own_result_on_every_path():
+    """The batched regressor counts its non-finite states in C (PSM skips a numpy pass over its 3 p entries
+    per state): a state whose entries overflow (q̄̇ = 1e200, squared) is refused by name on every path, in
+    a full and in a partial block; a state whose entries are all finite but sum to more than float64
+    holds (q̄ = (0, 0, 0.1), q̄̇ = 0, q̄̈ = 1e308: the kernels' quick sum of the entries, in their order,
+    overflows) is returned, and equals the hand-written recursion's; the arm's own columns (a prefix
+    tree) are checked the same way."""
+    for arm, ne in _arms_on_the_extension():
+        for n in (9, 16):
+            st = _states(np.random.default_rng(SEED + 6), n)
+            over = {k: v.copy() for k, v in st.items()}
+            over["qd"][4] = (1e200, 0.0, 0.0)
+            with pytest.raises(ValueError, match="regressor overflowed"):
+                ne.regressor(over["q"], over["qd"], over["qdd"])
+            big = {k: v.copy() for k, v in st.items()}
+            big["q"][4], big["qd"][4], big["qdd"][4] = (0.0, 0.0, 0.1), 0.0, 1e308
+            ref = ne.regressor(big["q"], big["qd"], big["qdd"])
+            with np.errstate(over="ignore", invalid="ignore"):
+                assert np.isfinite(ref).all() and not np.isfinite(np.cumsum(ref[4].ravel())[-1])
+            for path in ("scalar",) + PATHS:
+                with pytest.raises(ValueError, match="PSM.regressor overflowed"):
+                    _on_path(path, lambda: arm.regressor(over["q"], over["qd"], over["qdd"]))
+                got = _on_path(path, lambda: arm.regressor(big["q"], big["qd"], big["qdd"]))
+                assert _worst(got, ref) <= REGRESSOR_RTOL, f"{arm.arm.name} on {path}, N = {n}"
+
+
+@needs_ext
+def test_prefix_tree_regressor_on_every_path():
+    """The regressor of an arm that is a prefix of the generated tree (its columns selected in C, the
+    rows then checked bit by bit) on every path: equal to the scalar kernel's, and to the hand-written
+    recursion's."""
+    pairs = [(a, ne) for a, ne in _arms_on_the_extension() if len(a.parameters) < len(PSM().parameters)]
+    if not pairs:
+        pytest.skip("the notes' chain does not run on the compiled extension")
+    arm, ne = pairs[0]
+    for n in SIZES:
+        st = _states(np.random.default_rng(SEED + 7 + n), n)
+        ref = _on_path("scalar", lambda: arm.regressor(st["q"], st["qd"], st["qdd"]))
+        assert _worst(ref, ne.regressor(st["q"], st["qd"], st["qdd"])) <= REGRESSOR_RTOL
+        for path in PATHS:
+            got = _on_path(path, lambda: arm.regressor(st["q"], st["qd"], st["qdd"]))
+            assert _worst(got, ref) <= SIMD_RTOL, f"{path}, N = {n}"

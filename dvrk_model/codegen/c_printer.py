@@ -198,7 +198,9 @@ def _ext_source(codes: Sequence[_Code], source_sha: str) -> str:
                   "        }",
                   "#endif",
                   "        for (i = j->i0; i < j->i1; ++i)",
-                  f"            j->bad += {ev}({call}, {kk}, j->out + i * ({size.replace('self', 'j->self')})) != 0;",
+                  (f"            j->bad += {ev}({call}, {kk}, j->out + i * ({size.replace('self', 'j->self')})) != 0"
+                   + (f"\n                      || !all_finite(j->out + i * ({size.replace('self', 'j->self')}), "
+                      f"{size.replace('self', 'j->self')});" if reg else ";")),
                   "        break;"]
         pre.append(f"    psm_{name}_pre(self->p, self->k_{name});")
         ndim = len(k.shape)

@@ -234,6 +234,9 @@ class GeneratedDynamics:
         self.compiled = self._ext is not None
         #: what PSM.backend reports: "compiled" (the extension) or "generated" (numpy/math)
         self.name = "compiled" if self.compiled else "generated"
+        #: the functions whose batched kernel checks its own result (a non-finite entry raises OverflowError),
+        #: so that their callers need no second pass over it: the regressor's 3 p entries per state
+        self.finite_checked = frozenset({"regressor"}) if self.compiled else frozenset()
         #: the compiled single-state functions (``single.rnea(qbar, qbar_d, qbar_dd)`` …): each returns the
         #: result, or None unless every argument is one finite state (3,) and the result is finite; or None
         self.single = self._ext
@@ -265,6 +268,8 @@ class GeneratedDynamics:
                 flat.append(np.ascontiguousarray(np.broadcast_to(x, batch + (N_ACTUATED,))).reshape(size, N_ACTUATED))
         out = np.empty((size, math.prod(shape)))
         bad = getattr(self._ext, name + "_batch")(out, *flat)
+        if bad and name in self.finite_checked:     # the kernel counted its states with a non-finite output
+            raise OverflowError(f"{name}: a non-finite result at {bad} of {size} states")
         if bad:
             raise ValueError(f"{name}: the mass matrix B̄ + armature is not positive definite at {bad} of "
                              f"{size} states (unphysical parameters)")

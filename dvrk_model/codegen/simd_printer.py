@@ -85,7 +85,7 @@ def _block_kernel(code: _Code, s: Any) -> str:
     lines = [f"/* {k.name}: states [i0, i1), PSM_W at a time; returns the number of failed states */",
              f"static long PSM_FN(psm_{k.name}_block)(long i0, long i1, const double *const s[3], const long step[3],",
              f"                                     const double k[{_c_macro(k, 'NK')}], double *out, const int *cols, int ncols)",
-             "{", "    long i, bad = 0;", "    int l, c;"]
+             "{", "    long i, bad = 0;", "    int l, c;" if reg else "    int l;"]
     for i, x in enumerate(code.consts):
         if x in code.used:
             lines.append(f"    const double {pr.doprint(x)} = k[{i}];")
@@ -128,16 +128,20 @@ def _block_kernel(code: _Code, s: Any) -> str:
     lines.append("        }")
     if k.solve:
         lines += ["        for (l = 0; l < m; ++l)", "            bad += failed[l] != 0;"]
-    if reg:
-        lines += ["        for (l = 0; l < m; ++l) {",
-                  f"            double *y = out + (i + l) * ({k.shape[0]} * ncols);",
-                  f"            for (c = 0; c < {k.shape[0]} * ncols; ++c)",
-                  "                y[c] = o[idx[c]][l];",
+    if reg:          # the regressor counts its states with a non-finite output (its caller skips a numpy pass)
+        lines += [f"        if (ncols == {k.shape[1]}) {{                       /* every column: the rows as they are */",
+                  f"            PSM_FN(psm_store_rows)(o, {nout}, out + i * {nout}, m);",
+                  f"            bad += PSM_FN(psm_count_nonfinite)(o, {nout}, out + i * {nout}, m);",
+                  "        } else {",
+                  "            for (l = 0; l < m; ++l) {",
+                  f"                double *y = out + (i + l) * ({k.shape[0]} * ncols);",
+                  f"                for (c = 0; c < {k.shape[0]} * ncols; ++c)",
+                  "                    y[c] = o[idx[c]][l];",
+                  "            }",
+                  f"            bad += PSM_FN(psm_rows_nonfinite)(out + i * ({k.shape[0]} * ncols), {k.shape[0]} * ncols, m);",
                   "        }"]
     else:
-        lines += ["        for (l = 0; l < m; ++l)",
-                  f"            for (c = 0; c < {nout}; ++c)",
-                  f"                out[(i + l) * {nout} + c] = o[c][l];"]
+        lines.append(f"        PSM_FN(psm_store_rows)(o, {nout}, out + i * {nout}, m);")
     lines += ["    }", "    return bad;", "}", ""]
     return "\n".join(lines)
 

@@ -63,6 +63,8 @@ class Generated:
         self._nl = 10 * arm.n
         self.name = self._gen.name
         self.compiled = self._gen.compiled
+        #: the functions whose batched kernel checks its result (see the runtime's ``finite_checked``)
+        self.finite_checked = self._gen.finite_checked
         #: the compiled single-state kernels (or None): see :class:`dvrk_model.evaluators.Evaluator`
         self.single = self._gen.single
 

@@ -35,7 +35,7 @@
 
 #include "psm_dynamics.c"
 
-#define PSM_SOURCE_SHA256 "2676bff7b6d486e6fab2af83cdb6a7bf751c40445402c091808dddd58a6f343a"
+#define PSM_SOURCE_SHA256 "5e3df05f0865fb3138edf32ceb93a07c67128bd57afeeb1f47e644e870a6a39b"
 
 /* ---- the vectorised batched kernels (psm_dynamics_simd.c), one copy per vector path ----------
  * baseline: the compiler's default target (SSE2 on x86-64; the portable vector code elsewhere);
@@ -62,11 +62,13 @@ typedef double psm_v_baseline __attribute__((vector_size(32)));
 typedef unsigned long long psm_vu_baseline __attribute__((vector_size(32)));
 #define PSM_PATH baseline
 #define PSM_W 4
+#define PSM_TRANSPOSE 0      /* no shuffles of emulated 256-bit vectors: lane by lane is faster */
 #define PSM_V psm_v_baseline
 #define PSM_VU psm_vu_baseline
 #include "psm_dynamics_simd.c"
 #undef PSM_PATH
 #undef PSM_W
+#undef PSM_TRANSPOSE
 #undef PSM_V
 #undef PSM_VU
 
@@ -82,11 +84,13 @@ typedef double psm_v_avx2 __attribute__((vector_size(32)));
 typedef unsigned long long psm_vu_avx2 __attribute__((vector_size(32)));
 #define PSM_PATH avx2
 #define PSM_W 4
+#define PSM_TRANSPOSE 1
 #define PSM_V psm_v_avx2
 #define PSM_VU psm_vu_avx2
 #include "psm_dynamics_simd.c"
 #undef PSM_PATH
 #undef PSM_W
+#undef PSM_TRANSPOSE
 #undef PSM_V
 #undef PSM_VU
 #if defined(__clang__)
@@ -101,11 +105,13 @@ typedef double psm_v_avx512 __attribute__((vector_size(64)));
 typedef unsigned long long psm_vu_avx512 __attribute__((vector_size(64)));
 #define PSM_PATH avx512
 #define PSM_W 8
+#define PSM_TRANSPOSE 1
 #define PSM_V psm_v_avx512
 #define PSM_VU psm_vu_avx512
 #include "psm_dynamics_simd.c"
 #undef PSM_PATH
 #undef PSM_W
+#undef PSM_TRANSPOSE
 #undef PSM_V
 #undef PSM_VU
 #if defined(__clang__)
@@ -211,13 +217,17 @@ static int read_state(PyObject *o, double x[PSM_NQ])
     return 1;
 }
 
+/* 1 if every x[i] is finite. Branch-free on the bits (an exponent of all ones, inf or NaN, carries
+ * into the sign bit when 1 is added to it), so that the compiler vectorises it. */
 static int all_finite(const double *x, long n)
 {
+    unsigned long long acc = 0, u;
     long i;
-    for (i = 0; i < n; ++i)
-        if (!isfinite(x[i]))
-            return 0;
-    return 1;
+    for (i = 0; i < n; ++i) {
+        memcpy(&u, x + i, sizeof u);
+        acc |= ((u & 0x7ff0000000000000ULL) + 0x0010000000000000ULL) & 0x8000000000000000ULL;
+    }
+    return acc == 0;
 }
 
 /* A C-contiguous float64 array of shape (rows, cols) with rows in {1, n} (or exactly n if
@@ -354,7 +364,8 @@ static void run_range(Job *j)
         }
 #endif
         for (i = j->i0; i < j->i1; ++i)
-            j->bad += regressor_select(j->s[0] + i * j->step[0], j->s[1] + i * j->step[1], j->s[2] + i * j->step[2], j->self, j->out + i * (PSM_NQ * j->self->ncols)) != 0;
+            j->bad += regressor_select(j->s[0] + i * j->step[0], j->s[1] + i * j->step[1], j->s[2] + i * j->step[2], j->self, j->out + i * (PSM_NQ * j->self->ncols)) != 0
+                      || !all_finite(j->out + i * (PSM_NQ * j->self->ncols), PSM_NQ * j->self->ncols);
         break;
     case 6:
 #if PSM_HAVE_SIMD

@@ -7,7 +7,13 @@
 
 /* ---- vector helpers of this path (PSM_V: PSM_W doubles, PSM_VU: PSM_W unsigned 64-bit) ---- */
 
-static inline PSM_V PSM_FN(psm_splat)(double x)
+/* every helper is inlined into the kernels: called, a vector argument of a target-attribute function
+ * would pass through memory (the default ABI has no vector registers of that width) */
+#ifndef PSM_INLINE
+#define PSM_INLINE static inline __attribute__((always_inline))
+#endif
+
+PSM_INLINE PSM_V PSM_FN(psm_splat)(double x)
 {
     PSM_V v;
     int l;
@@ -17,7 +23,7 @@ static inline PSM_V PSM_FN(psm_splat)(double x)
 }
 
 /* sign(x) lane by lane: 1, 0 or -1 (0 for 0 and NaN, as the scalar code) */
-static inline PSM_V PSM_FN(psm_vsign)(PSM_V x)
+PSM_INLINE PSM_V PSM_FN(psm_vsign)(PSM_V x)
 {
     const PSM_V zero = PSM_FN(psm_splat)(0.0), one = PSM_FN(psm_splat)(1.0);
     const PSM_VU pos = (PSM_VU)(x > zero), neg = (PSM_VU)(x < zero);
@@ -32,7 +38,7 @@ static inline PSM_V PSM_FN(psm_vsign)(PSM_V x)
 #ifndef PSM_TRIG_MAX
 #define PSM_TRIG_MAX 1.0e5
 #endif
-static inline void PSM_FN(psm_vsincos)(PSM_V x, PSM_V *s, PSM_V *c)
+PSM_INLINE void PSM_FN(psm_vsincos)(PSM_V x, PSM_V *s, PSM_V *c)
 {
     const PSM_V magic = PSM_FN(psm_splat)(6755399441055744.0);     /* 1.5 * 2^52 */
     const PSM_V t = x * PSM_FN(psm_splat)(6.36619772367581382433e-01) + magic;
@@ -77,12 +83,126 @@ static inline void PSM_FN(psm_vsincos)(PSM_V x, PSM_V *s, PSM_V *c)
     }
 }
 
+/* Store the outputs o[0..n) of a block's first m states: state l's n values at out + l * n (the
+ * public row-major layout). On the AVX paths (PSM_TRANSPOSE) a full block's W x W tiles are
+ * transposed in registers and written with one unaligned vector store per state and tile; the
+ * last n mod W outputs, partial blocks, the baseline path and compilers without
+ * __builtin_shufflevector go lane by lane. The values stored are the same either way. */
+#if PSM_TRANSPOSE && !(defined(__clang__) || (defined(__GNUC__) && __GNUC__ >= 12))
+#undef PSM_TRANSPOSE
+#define PSM_TRANSPOSE 0
+#endif
+#if PSM_TRANSPOSE
+typedef double PSM_FN(psm_vun) __attribute__((vector_size(sizeof(PSM_V)), aligned(sizeof(double))));
+#if PSM_W == 4
+PSM_INLINE void PSM_FN(psm_transpose)(const PSM_V *v, PSM_V *r)
+{
+    const PSM_V t0 = __builtin_shufflevector(v[0], v[1], 0, 4, 2, 6);
+    const PSM_V t1 = __builtin_shufflevector(v[0], v[1], 1, 5, 3, 7);
+    const PSM_V t2 = __builtin_shufflevector(v[2], v[3], 0, 4, 2, 6);
+    const PSM_V t3 = __builtin_shufflevector(v[2], v[3], 1, 5, 3, 7);
+    r[0] = __builtin_shufflevector(t0, t2, 0, 1, 4, 5);
+    r[1] = __builtin_shufflevector(t1, t3, 0, 1, 4, 5);
+    r[2] = __builtin_shufflevector(t0, t2, 2, 3, 6, 7);
+    r[3] = __builtin_shufflevector(t1, t3, 2, 3, 6, 7);
+}
+#elif PSM_W == 8
+PSM_INLINE void PSM_FN(psm_transpose)(const PSM_V *v, PSM_V *r)
+{
+    PSM_V u[8], w[8];
+    int j;
+    for (j = 0; j < 8; j += 2) {        /* pairs of rows: lanes (0, 2, 4, 6) and (1, 3, 5, 7) */
+        u[j] = __builtin_shufflevector(v[j], v[j + 1], 0, 8, 2, 10, 4, 12, 6, 14);
+        u[j + 1] = __builtin_shufflevector(v[j], v[j + 1], 1, 9, 3, 11, 5, 13, 7, 15);
+    }
+    for (j = 0; j < 8; j += 4) {        /* pairs of pairs: lanes (0, 4), (2, 6), (1, 5), (3, 7) */
+        w[j] = __builtin_shufflevector(u[j], u[j + 2], 0, 1, 8, 9, 4, 5, 12, 13);
+        w[j + 2] = __builtin_shufflevector(u[j], u[j + 2], 2, 3, 10, 11, 6, 7, 14, 15);
+        w[j + 1] = __builtin_shufflevector(u[j + 1], u[j + 3], 0, 1, 8, 9, 4, 5, 12, 13);
+        w[j + 3] = __builtin_shufflevector(u[j + 1], u[j + 3], 2, 3, 10, 11, 6, 7, 14, 15);
+    }
+    for (j = 0; j < 4; ++j) {           /* halves: lane j and lane j + 4 */
+        r[j] = __builtin_shufflevector(w[j], w[j + 4], 0, 1, 2, 3, 8, 9, 10, 11);
+        r[j + 4] = __builtin_shufflevector(w[j], w[j + 4], 4, 5, 6, 7, 12, 13, 14, 15);
+    }
+}
+#else
+#error "PSM_TRANSPOSE needs PSM_W of 4 or 8"
+#endif
+#endif
+
+PSM_INLINE void PSM_FN(psm_store_rows)(const PSM_V *o, int n, double *out, int m)
+{
+    int c = 0, l;
+#if PSM_TRANSPOSE
+    if (m == PSM_W)
+        for (; c + PSM_W <= n; c += PSM_W) {
+            PSM_V t[PSM_W];
+            PSM_FN(psm_transpose)(o + c, t);
+            for (l = 0; l < PSM_W; ++l)
+                *(PSM_FN(psm_vun) *)(out + (long)l * n + c) = t[l];
+        }
+#endif
+    if (c < n)
+        for (l = 0; l < m; ++l) {
+            int r;
+            for (r = c; r < n; ++r)
+                out[(long)l * n + r] = o[r][l];
+        }
+}
+
+/* The number of the m rows of n values at out (state l's at out + l * n) with a non-finite entry: on
+ * the bits (an exponent of all ones, inf or NaN, carries into the sign bit when 1 is added to it),
+ * branch-free, so that the compiler vectorises it. */
+PSM_INLINE long PSM_FN(psm_rows_nonfinite)(const double *out, int n, int m)
+{
+    long bad = 0;
+    int c, l;
+    for (l = 0; l < m; ++l) {
+        unsigned long long acc = 0, u;
+        for (c = 0; c < n; ++c) {
+            memcpy(&u, out + (long)l * n + c, sizeof u);
+            acc |= ((u & 0x7ff0000000000000ULL) + 0x0010000000000000ULL) & 0x8000000000000000ULL;
+        }
+        bad += acc != 0;
+    }
+    return bad;
+}
+
+/* The number of the block's first m states with a non-finite output among o[0..n), which
+ * psm_store_rows wrote to out. On the AVX paths one vector sum over o, then, only in a lane where
+ * it is not finite (a non-finite output, or finite outputs whose sum overflowed), that lane's
+ * outputs; on the baseline path (whose 256-bit vectors are emulated: a running vector sum would go
+ * through memory) the rows written. */
+PSM_INLINE long PSM_FN(psm_count_nonfinite)(const PSM_V *o, int n, const double *out, int m)
+{
+#if PSM_TRANSPOSE
+    PSM_V sum = o[0];
+    long bad = 0;
+    int c, l;
+    (void)out;
+    for (c = 1; c < n; ++c)
+        sum += o[c];
+    for (l = 0; l < m; ++l)
+        if (!isfinite(sum[l]))
+            for (c = 0; c < n; ++c)
+                if (!isfinite(o[c][l])) {
+                    ++bad;
+                    break;
+                }
+    return bad;
+#else
+    (void)o;
+    return PSM_FN(psm_rows_nonfinite)(out, n, m);
+#endif
+}
+
 /* rnea: states [i0, i1), PSM_W at a time; returns the number of failed states */
 static long PSM_FN(psm_rnea_block)(long i0, long i1, const double *const s[3], const long step[3],
                                      const double k[PSM_RNEA_NK], double *out, const int *cols, int ncols)
 {
     long i, bad = 0;
-    int l, c;
+    int l;
     const double b = k[0];
     const double e = k[1];
     const double yaw_link_m = k[2];
@@ -361,9 +481,7 @@ static long PSM_FN(psm_rnea_block)(long i0, long i1, const double *const s[3], c
             o[1] = insertion_Ixy*x75 + insertion_Iyy*qdd2 + insertion_Iyz*x69 - insertion_mx*x148 + insertion_mz*x139 + insertion_stage_Ixy*x75 + insertion_stage_Iyy*qdd2 + insertion_stage_Iyz*x69 - insertion_stage_mx*x149 + insertion_stage_mz*x140 + pitch_back_Ixz*x25 + pitch_back_Iyz*x18 + pitch_back_Izz*qdd2 + pitch_back_mx*x100 - pitch_back_my*x97 + pitch_end_Ixy*x75 + pitch_end_Iyy*qdd2 + pitch_end_Iyz*x69 - pitch_end_mx*x146 + pitch_end_mz*x135 + pitch_front_Ixz*x54 + pitch_front_Iyz*x53 + pitch_front_Izz*qdd2 + pitch_front_mx*x108 - pitch_front_my*x106 + x109*x59 - x112*x40 - x116*x55 + x119*x57 + x126*x73 + x127*x73 + x128*x73 - x142*x70 - x143*x70 - x144*x70 - x15*x153 + x154*(-x111 + x113) + x154*(x172*x32 - x173*x30) + x158*x87 + x160*x80 - x168*x68 + x169*x98 - x172*x40 + x174*x98 + x20*(pitch_back_m*x100 + pitch_back_mx*qdd2 - pitch_back_mz*x25 + qd1*x14*(pitch_back_mx*x24 - pitch_back_my*x15) + qd2*x26 - x169 - x174) + x24*x93;
             o[2] = -x161 - x162 - x163 + x165 + x166 + x167;
         }
-        for (l = 0; l < m; ++l)
-            for (c = 0; c < 3; ++c)
-                out[(i + l) * 3 + c] = o[c][l];
+        PSM_FN(psm_store_rows)(o, 3, out + i * 3, m);
     }
     return bad;
 }
@@ -373,7 +491,7 @@ static long PSM_FN(psm_gravity_block)(long i0, long i1, const double *const s[3]
                                      const double k[PSM_GRAVITY_NK], double *out, const int *cols, int ncols)
 {
     long i, bad = 0;
-    int l, c;
+    int l;
     const double b = k[0];
     const double e = k[1];
     const double yaw_link_m = k[2];
@@ -499,9 +617,7 @@ static long PSM_FN(psm_gravity_block)(long i0, long i1, const double *const s[3]
             o[1] = -insertion_mx*x50 + insertion_mz*x45 - insertion_stage_mx*x50 + insertion_stage_mz*x45 + pitch_back_mx*x25 - pitch_back_my*x19 - pitch_end_mx*x50 + pitch_end_mz*x45 + pitch_front_mx*x28 - pitch_front_my*x30 + x29*(b*x57 + b*x58) - x34*x59 + x48*x56 + x49*x55 + x54*(-x23*x67 + x24*x66) + x54*(x24*x34 - x33) - x59*x66 + x62*(-(x41*x41)*x42 - x42*(x44*x44)) + x63*x64 + x64*x68 + (b*(x18*x18) + b*(x8*x8))*(pitch_back_m*x25 - x63 - x68);
             o[2] = x60 - x61;
         }
-        for (l = 0; l < m; ++l)
-            for (c = 0; c < 3; ++c)
-                out[(i + l) * 3 + c] = o[c][l];
+        PSM_FN(psm_store_rows)(o, 3, out + i * 3, m);
     }
     return bad;
 }
@@ -511,7 +627,7 @@ static long PSM_FN(psm_velocity_term_block)(long i0, long i1, const double *cons
                                      const double k[PSM_VELOCITY_TERM_NK], double *out, const int *cols, int ncols)
 {
     long i, bad = 0;
-    int l, c;
+    int l;
     const double b = k[0];
     const double e = k[1];
     const double yaw_link_mz = k[2];
@@ -774,9 +890,7 @@ static long PSM_FN(psm_velocity_term_block)(long i0, long i1, const double *cons
             o[1] = insertion_Ixy*x46 + insertion_Iyz*x50 - insertion_mx*x145 + insertion_mz*x135 + insertion_stage_Ixy*x46 + insertion_stage_Iyz*x50 - insertion_stage_mx*x146 + insertion_stage_mz*x136 - pitch_back_Ixz*qd2*x15 + pitch_back_Iyz*qd2*x12 + pitch_back_mx*x92 - pitch_back_my*x99 + pitch_end_Ixy*x46 + pitch_end_Iyz*x50 - pitch_end_mx*x142 + pitch_end_mz*x133 + pitch_front_Ixz*x54 + pitch_front_Iyz*x52 + pitch_front_mx*x105 - pitch_front_my*x103 + x106*x79 - x108*x97 - x115*x68 + x118*x71 - x12*x89 + x124*x64 + x125*x64 + x126*x64 - x138*x57 - x139*x57 - x140*x57 + x15*x151 - x152*(-x166 - x167) - x152*(-x172 - x173) + x156*x82 + x158*x86 - x165*x74 - x170*x97 + x20*(pitch_back_m*x92 + qd2*x16 + qd2*x17 + x12*(pitch_back_mx*x15 - pitch_back_my*x12) - x166 - x167 - x172 - x173) + x95*(-x153 + x154) + x95*(x170*x29 - x171*x27);
             o[2] = -x159 - x160 - x161 + x163 + x164;
         }
-        for (l = 0; l < m; ++l)
-            for (c = 0; c < 3; ++c)
-                out[(i + l) * 3 + c] = o[c][l];
+        PSM_FN(psm_store_rows)(o, 3, out + i * 3, m);
     }
     return bad;
 }
@@ -786,7 +900,7 @@ static long PSM_FN(psm_mass_matrix_block)(long i0, long i1, const double *const 
                                      const double k[PSM_MASS_MATRIX_NK], double *out, const int *cols, int ncols)
 {
     long i, bad = 0;
-    int l, c;
+    int l;
     const double b = k[0];
     const double e = k[1];
     const double yaw_link_m = k[2];
@@ -998,9 +1112,7 @@ static long PSM_FN(psm_mass_matrix_block)(long i0, long i1, const double *const 
             o[7] = y4;
             o[8] = PSM_FN(psm_splat)(insertion_m + insertion_stage_m);
         }
-        for (l = 0; l < m; ++l)
-            for (c = 0; c < 9; ++c)
-                out[(i + l) * 9 + c] = o[c][l];
+        PSM_FN(psm_store_rows)(o, 9, out + i * 9, m);
     }
     return bad;
 }
@@ -1010,7 +1122,7 @@ static long PSM_FN(psm_coriolis_block)(long i0, long i1, const double *const s[3
                                      const double k[PSM_CORIOLIS_NK], double *out, const int *cols, int ncols)
 {
     long i, bad = 0;
-    int l, c;
+    int l;
     const double b = k[0];
     const double e = k[1];
     const double pitch_back_m = k[2];
@@ -1358,9 +1470,7 @@ static long PSM_FN(psm_coriolis_block)(long i0, long i1, const double *const s[3
             o[7] = qd1*x256 - qd2*x244;
             o[8] = PSM_FN(psm_splat)(0);
         }
-        for (l = 0; l < m; ++l)
-            for (c = 0; c < 9; ++c)
-                out[(i + l) * 9 + c] = o[c][l];
+        PSM_FN(psm_store_rows)(o, 9, out + i * 9, m);
     }
     return bad;
 }
@@ -2084,10 +2194,16 @@ static long PSM_FN(psm_regressor_block)(long i0, long i1, const double *const s[
             o[274] = PSM_FN(psm_splat)(1);
             o[275] = qdd3;
         }
-        for (l = 0; l < m; ++l) {
-            double *y = out + (i + l) * (3 * ncols);
-            for (c = 0; c < 3 * ncols; ++c)
-                y[c] = o[idx[c]][l];
+        if (ncols == 92) {                       /* every column: the rows as they are */
+            PSM_FN(psm_store_rows)(o, 276, out + i * 276, m);
+            bad += PSM_FN(psm_count_nonfinite)(o, 276, out + i * 276, m);
+        } else {
+            for (l = 0; l < m; ++l) {
+                double *y = out + (i + l) * (3 * ncols);
+                for (c = 0; c < 3 * ncols; ++c)
+                    y[c] = o[idx[c]][l];
+            }
+            bad += PSM_FN(psm_rows_nonfinite)(out + i * (3 * ncols), 3 * ncols, m);
         }
     }
     return bad;
@@ -2098,7 +2214,7 @@ static long PSM_FN(psm_actuator_forces_block)(long i0, long i1, const double *co
                                      const double k[PSM_ACTUATOR_FORCES_NK], double *out, const int *cols, int ncols)
 {
     long i, bad = 0;
-    int l, c;
+    int l;
     const double b = k[0];
     const double e = k[1];
     const double yaw_link_m = k[2];
@@ -2389,9 +2505,7 @@ static long PSM_FN(psm_actuator_forces_block)(long i0, long i1, const double *co
             o[1] = insertion_Ixy*x75 + insertion_Iyy*qdd2 + insertion_Iyz*x69 - insertion_mx*x148 + insertion_mz*x139 + insertion_stage_Ixy*x75 + insertion_stage_Iyy*qdd2 + insertion_stage_Iyz*x69 - insertion_stage_mx*x149 + insertion_stage_mz*x140 + pitch_armature*qdd2 + pitch_back_Ixz*x25 + pitch_back_Iyz*x18 + pitch_back_Izz*qdd2 + pitch_back_mx*x100 - pitch_back_my*x97 + pitch_coulomb*PSM_FN(psm_vsign)(qd2) + pitch_end_Ixy*x75 + pitch_end_Iyy*qdd2 + pitch_end_Iyz*x69 - pitch_end_mx*x146 + pitch_end_mz*x135 + pitch_front_Ixz*x54 + pitch_front_Iyz*x53 + pitch_front_Izz*qdd2 + pitch_front_mx*x108 - pitch_front_my*x106 + pitch_offset + pitch_viscous*qd2 + x109*x59 - x112*x40 - x116*x55 + x119*x57 + x126*x73 + x127*x73 + x128*x73 - x142*x70 - x143*x70 - x144*x70 - x15*x153 + x154*(-x111 + x113) + x154*(x172*x32 - x173*x30) + x158*x87 + x160*x80 - x168*x68 + x169*x98 - x172*x40 + x174*x98 + x20*(pitch_back_m*x100 + pitch_back_mx*qdd2 - pitch_back_mz*x25 + qd1*x14*(pitch_back_mx*x24 - pitch_back_my*x15) + qd2*x26 - x169 - x174) + x24*x93;
             o[2] = insertion_armature*qdd3 + insertion_coulomb*PSM_FN(psm_vsign)(qd3) + insertion_offset + insertion_viscous*qd3 - x161 - x162 - x163 + x165 + x166 + x167;
         }
-        for (l = 0; l < m; ++l)
-            for (c = 0; c < 3; ++c)
-                out[(i + l) * 3 + c] = o[c][l];
+        PSM_FN(psm_store_rows)(o, 3, out + i * 3, m);
     }
     return bad;
 }
@@ -2401,7 +2515,7 @@ static long PSM_FN(psm_forward_dynamics_block)(long i0, long i1, const double *c
                                      const double k[PSM_FORWARD_DYNAMICS_NK], double *out, const int *cols, int ncols)
 {
     long i, bad = 0;
-    int l, c;
+    int l;
     const double b = k[0];
     const double e = k[1];
     const double yaw_link_m = k[2];
@@ -2801,9 +2915,7 @@ static long PSM_FN(psm_forward_dynamics_block)(long i0, long i1, const double *c
         }
         for (l = 0; l < m; ++l)
             bad += failed[l] != 0;
-        for (l = 0; l < m; ++l)
-            for (c = 0; c < 3; ++c)
-                out[(i + l) * 3 + c] = o[c][l];
+        PSM_FN(psm_store_rows)(o, 3, out + i * 3, m);
     }
     return bad;
 }
