@@ -109,6 +109,7 @@ class Report:
     ops: list[dict[str, Any]] = field(default_factory=list)
     peak: dict[str, Any] = field(default_factory=dict)
     head_to_head: dict[str, Any] = field(default_factory=dict)
+    threads: dict[str, Any] = field(default_factory=dict)
 
 
 # ---- timing ---------------------------------------------------------------------------------------
@@ -780,6 +781,36 @@ def _peer_call(dll: Any, name: str, nout: int, *states: np.ndarray) -> Callable[
     return call
 
 
+def paths_vs_scalar(arm: Any, ext: Any, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> dict[str, dict[str, Any]]:
+    """Per vector path and batched function, the difference from the scalar kernels (one state at a time):
+    ``per_state``, the max over states of |vector − scalar|∞ / |scalar|∞ of that state (large where a
+    state's result nearly vanishes: a sum of larger terms that cancel), with that state's |scalar|∞
+    (``scale``) beside the median one; ``batch``, max |vector − scalar| / max |scalar| over the batch."""
+    tau = a                                                   # any finite efforts for forward dynamics
+    calls = {"rnea": (q, v, a), "gravity": (q,), "velocity_term": (q, v), "mass_matrix": (q,), "coriolis": (q, v),
+             "regressor": (q, v, a), "actuator_forces": (q, v, a), "forward_dynamics": (q, v, tau)}
+    old = ext.get_simd()
+    try:
+        ext.set_simd("scalar")
+        ref = {f: getattr(arm, f)(*args) for f, args in calls.items()}
+        out = {}
+        for path in ext.simd_paths():
+            if path == "scalar":
+                continue
+            ext.set_simd(path)
+            out[path] = {}
+            for f, args in calls.items():
+                got, r = (x.reshape(len(q), -1) for x in (getattr(arm, f)(*args), ref[f]))
+                err, scale = np.abs(got - r).max(axis=1), np.abs(r).max(axis=1)
+                rel = err / np.where(scale > 0, scale, 1.0)
+                i = int(np.argmax(rel))
+                out[path][f] = {"per_state": float(rel[i]), "scale": float(scale[i]), "median_scale": float(np.median(scale)),
+                                "batch": float(err.max() / max(scale.max(), np.finfo(float).tiny))}
+    finally:
+        ext.set_simd(old)
+    return out
+
+
 def head_to_head(arm: Any, *, n: int = PEER_N, rounds: int = PEER_ROUNDS, seed: int = 0,
                  pin_r: Any = None, quiet: bool = True) -> dict[str, Any]:
     """Medians of interleaved rounds (CPU time, one thread) of the package's batched kernels on every
@@ -850,6 +881,7 @@ def head_to_head(arm: Any, *, n: int = PEER_N, rounds: int = PEER_ROUNDS, seed: 
             r = np.asarray(call()).reshape(ref[fname].shape)
             agree[name] = float(np.abs(r - ref[fname]).max() / np.abs(ref[fname]).max())
     out["agreement_relative"] = agree
+    out["paths_vs_scalar"] = paths_vs_scalar(arm, ext, q, v, a)
     times: dict[str, list[float]] = {name: [] for name in calls}
     try:
         from tqdm import tqdm
@@ -911,6 +943,69 @@ def peer_targets(h2h: dict[str, Any], peak: dict[str, Any]) -> list[dict[str, An
     return out
 
 
+#: batch sizes at which one and two threads are compared (the threads' crossover)
+CROSSOVER_SIZES = (256, 512, 1024, 2048, 4096, 8192, 16384)
+
+
+def thread_crossover(arm: Any, *, rounds: int = PEER_ROUNDS, seed: int = 0) -> dict[str, Any]:
+    """Wall time per state of the batched rnea and regressor on the default vector path with one thread
+    and with two (threads forced from any size), medians of interleaved rounds: where a second thread
+    starts to pay, beside the extension's rule (threads from 2 × ``MIN_BATCH_PER_THREAD`` states on)."""
+    from dvrk_model.codegen import MIN_BATCH_PER_THREAD, compiled_status
+
+    ext, why = compiled_status()
+    if ext is None or (os.cpu_count() or 1) < 2:
+        return {"note": f"not measured: {why or 'one core'}"}
+    out: dict[str, Any] = {"min_batch_per_thread": MIN_BATCH_PER_THREAD, "path": ext.get_simd(), "rows": []}
+    old_threads = ext.get_num_threads()
+    try:
+        ext.set_min_batch_per_thread(1)
+        for fname in ("rnea", "regressor"):
+            for n in CROSSOVER_SIZES:
+                q, v, a = random_states(arm, n, seed)
+                fn = getattr(arm, fname)
+                times: dict[int, list[float]] = {1: [], 2: []}
+                fn(q, v, a)
+                for _ in range(rounds):
+                    for k in (1, 2):
+                        ext.set_num_threads(k)
+                        reps = max(1, 20_000 // n)
+                        t0 = time.perf_counter()
+                        for _ in range(reps):
+                            fn(q, v, a)
+                        times[k].append((time.perf_counter() - t0) / (reps * n) * 1e6)
+                one, two = (float(np.median(times[k])) for k in (1, 2))
+                out["rows"].append({"function": fname, "n": n, "us_1_thread": one, "us_2_threads": two,
+                                    "speedup": one / two})
+    finally:
+        ext.set_num_threads(old_threads)
+        ext.set_min_batch_per_thread(out["min_batch_per_thread"])
+    for fname in ("rnea", "regressor"):
+        pays = [r["n"] for r in out["rows"] if r["function"] == fname and r["speedup"] >= 1.1]
+        out[f"{fname}_pays_from"] = min(pays) if pays else None
+    return out
+
+
+def format_threads(th: dict[str, Any]) -> list[str]:
+    if not th:
+        return []
+    if "note" in th:
+        return ["", f"Threads: {th['note']}"]
+    lines = ["", f"Threads ({th['path']} path, wall time, µs per state, median of interleaved rounds; "
+                 "two threads forced at every size):"]
+    for r in th["rows"]:
+        lines.append(f"  {r['function']:<10} N = {r['n']:>6,}: 1 thread {r['us_1_thread']:.4f}, "
+                     f"2 threads {r['us_2_threads']:.4f}  ({r['speedup']:.2f}×)")
+    rule = 2 * th["min_batch_per_thread"]
+    for fname in ("rnea", "regressor"):
+        n = th.get(f"{fname}_pays_from")
+        lines.append(f"  {fname}: a second thread gains ≥ 10 % from N = {n:,}" if n else
+                     f"  {fname}: a second thread gains < 10 % at every size tried")
+    lines.append(f"  the extension's rule: two threads from N = {rule:,} (MIN_BATCH_PER_THREAD = "
+                 f"{th['min_batch_per_thread']:,})")
+    return lines
+
+
 def format_head_to_head(h2h: dict[str, Any], peak: dict[str, Any]) -> list[str]:
     lines = ["", f"Head-to-head, batched N = {h2h['n']:,}, one thread, CPU time: median of {h2h['rounds']} interleaved "
              "rounds (min–max), µs per state"]
@@ -938,6 +1033,14 @@ def format_head_to_head(h2h: dict[str, Any], peak: dict[str, Any]) -> list[str]:
     if peak.get("gflops"):
         lines.append("  measured peak of one core (GFLOP/s, independent mul+add chains): "
                      + ", ".join(f"{k} {v:.1f}" for k, v in peak["gflops"].items()))
+    for path, worst in h2h.get("paths_vs_scalar", {}).items():
+        f = max(worst, key=lambda k: worst[k]["per_state"])
+        fb = max(worst, key=lambda k: worst[k]["batch"])
+        w = worst[f]
+        lines.append(f"  {path} vs the scalar kernels over the {h2h['n']:,} states, {len(worst)} functions: worst "
+                     f"{w['per_state']:.1e} of a state's largest entry ({f}, at a state where that entry is "
+                     f"{w['scale']:.3g}, the median {w['median_scale']:.3g}); {worst[fb]['batch']:.1e} of the batch's "
+                     f"largest ({fb})")
     for t in peer_targets(h2h, peak):
         mark = "     " if t.get("info") else f"[{'met' if t['met'] else 'NOT met'}]"
         lines.append(f"  {mark} {t['target']}: {t['ratio']:.3g}")
@@ -972,6 +1075,7 @@ def format_report(report: Report) -> str:
     lines += ["", "Agreement of the timed functions (max abs difference):"]
     lines += [f"  {k}: {v:.2e}" for k, v in report.agreement.items()]
     lines += format_head_to_head(report.head_to_head, report.peak) if report.head_to_head else []
+    lines += format_threads(report.threads)
     lines += ["", "Targets against Pinocchio (batched, N = 10,000):"]
     lines += [f"  [{'met' if t['met'] else 'NOT met'}] {t['target']}: {t['row']}: ratio {t['ratio']:.3g}"
               for t in report.targets] or [f"  (not evaluated: Pinocchio rows or N ≥ {TARGET_N:,} missing; run without --quick)"]
@@ -1073,6 +1177,7 @@ def main(argv: list[str] | None = None) -> int:
                 report.peak = peak_probe(Path(tmp))
             report.head_to_head = head_to_head(arm, seed=args.seed, quiet=args.quiet,
                                                pin_r=pinocchio_readings(urdf, arm, report.notes))
+            report.threads = thread_crossover(arm, seed=args.seed)
     except (ValueError, OSError) as exc:     # e.g. a URDF Pinocchio cannot read: one line, exit 2
         print(f"{parser.prog}: error: {exc}", file=sys.stderr)
         return 2

@@ -35,7 +35,7 @@
 
 #include "psm_dynamics.c"
 
-#define PSM_SOURCE_SHA256 "5e3df05f0865fb3138edf32ceb93a07c67128bd57afeeb1f47e644e870a6a39b"
+#define PSM_SOURCE_SHA256 "d51e79d399c35769cb6c8e0d4c65991bcf7b37a424437ab6f89ac8472a168cc6"
 
 /* ---- the vectorised batched kernels (psm_dynamics_simd.c), one copy per vector path ----------
  * baseline: the compiler's default target (SSE2 on x86-64; the portable vector code elsewhere);

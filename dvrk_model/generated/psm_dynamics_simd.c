@@ -177,12 +177,25 @@ PSM_INLINE long PSM_FN(psm_rows_nonfinite)(const double *out, int n, int m)
 PSM_INLINE long PSM_FN(psm_count_nonfinite)(const PSM_V *o, int n, const double *out, int m)
 {
 #if PSM_TRANSPOSE
-    PSM_V sum = o[0];
+    PSM_V acc[8], sum;
     long bad = 0;
     int c, l;
     (void)out;
-    for (c = 1; c < n; ++c)
-        sum += o[c];
+    for (c = 0; c < 8; ++c)             /* eight independent sums: no chain of n dependent additions */
+        acc[c] = PSM_FN(psm_splat)(0.0);
+    for (c = 0; c + 8 <= n; c += 8) {
+        acc[0] += o[c];
+        acc[1] += o[c + 1];
+        acc[2] += o[c + 2];
+        acc[3] += o[c + 3];
+        acc[4] += o[c + 4];
+        acc[5] += o[c + 5];
+        acc[6] += o[c + 6];
+        acc[7] += o[c + 7];
+    }
+    for (; c < n; ++c)
+        acc[0] += o[c];
+    sum = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
     for (l = 0; l < m; ++l)
         if (!isfinite(sum[l]))
             for (c = 0; c < n; ++c)
