@@ -14,6 +14,13 @@ three of them stays a normal, finite float64 (``b = 5e-324`` or ``gamma = 1e-300
 would otherwise underflow to 0 and come back as an unnamed NaN; ``b = 1e308``
 overflows in the URDF).
 
+Batched calls go through :func:`batched_states`: every argument validated, the broadcast batch
+shape computed from the shapes alone, and its number of states and the bytes of the result checked
+against the limits ``batch_states`` and ``batch_bytes`` of :mod:`dvrk_model._limits` *before* anything
+is converted, checked for finiteness or computed — a batch of 1e9 broadcast states (a zero-stride
+``np.broadcast_to`` view, or ``(1e5, 1, 3)`` with ``(1, 1e4, 3)``) is one ``ValueError`` in
+microseconds, not a ``MemoryError`` after tens of seconds.
+
 Messages quote user-controlled text with :func:`quote` (``repr`` when the text holds
 anything but plain printable characters), so a name with a line break cannot add
 lines to a message; :func:`brief` is a bounded ``repr`` of any value.
@@ -28,6 +35,8 @@ from typing import Any
 
 import numpy as np
 
+from ._limits import check_limit
+
 __all__ = [
     "FLOAT_MAX",
     "SCALE_MAX",
@@ -36,6 +45,8 @@ __all__ = [
     "as_float_array",
     "as_scale",
     "batch_shape",
+    "batched_states",
+    "check_batch",
     "brief",
     "finite_result",
     "one_line",
@@ -134,6 +145,8 @@ def as_float_array(
     batch: bool = False,
     allow_object: bool = False,
     max_abs: float | None = None,
+    batch_of: str | None = None,
+    out_per_state: int = 0,
 ) -> np.ndarray:
     """Return ``value`` as a float64 array of trailing shape ``shape``, or raise ``ValueError``.
 
@@ -148,9 +161,14 @@ def as_float_array(
     allow_object : if True, numpy object arrays (symbolic entries) pass unchanged
         apart from the shape check; finiteness cannot be checked for them.
     max_abs : if given, every entry must satisfy ``|x| <= max_abs``.
+    batch_of : the name of the batched call (e.g. ``"PSM.rnea"``): the array's own batch (its
+        leading axes) is checked with :func:`check_batch` before it is converted or scanned, with a
+        result of ``out_per_state`` float64 entries per state.
     """
     shape = tuple(shape)
     expected = ("(..., " + ", ".join(map(str, shape)) + ")") if batch else _shape_str(shape)
+    if batch_of is not None and isinstance(value, np.ndarray):     # before any conversion or copy
+        _check_own_batch(batch_of, name, value.shape, len(shape), out_per_state)
     if allow_object and isinstance(value, np.ndarray) and value.dtype == object:
         arr = value
     else:
@@ -160,6 +178,8 @@ def as_float_array(
         ok = False
     if not ok:
         raise ValueError(f"{name} must have shape {expected}; got shape {arr.shape}")
+    if batch_of is not None:                                          # before the finiteness check
+        _check_own_batch(batch_of, name, arr.shape, len(shape), out_per_state)
     if arr.dtype != object:
         finite = np.isfinite(arr)
         if not finite.all():
@@ -233,6 +253,62 @@ def batch_shape(**arrays: tuple[np.ndarray, int]) -> tuple[int, ...]:
     except ValueError:
         desc = ", ".join(f"{k} batch shape {s}" for k, s in shapes.items())
         raise ValueError(f"batch shapes do not broadcast: {desc}") from None
+
+
+def check_batch(what: str, batch: Sequence[int], out_per_state: int = 0, arguments: str = "") -> int:
+    """The number of states of the batch shape ``batch``, or ``ValueError`` (one line) if it exceeds
+    the limit ``batch_states``, or if the result it implies (``out_per_state`` float64 entries per state)
+    exceeds ``batch_bytes`` (:mod:`dvrk_model._limits`; each raised by its environment variable).
+
+    ``what`` names the call (``"PSM.rnea"``), ``arguments`` where the batch comes from (``"qbar (100000, 1),
+    qbar_d (1, 10000)"``: the shapes were broadcast; a single name: that argument's own batch). Only the
+    shape is read: nothing is allocated, so the refusal takes microseconds whatever the size.
+    """
+    states = math.prod(int(s) for s in batch)
+    shape = tuple(int(s) for s in batch)
+    if not arguments:
+        where = f"{what}: the batch of shape {shape}"
+    elif "," in arguments or "(" in arguments:
+        where = f"{what}: the batch of shape {shape} broadcast from {arguments}"
+    else:
+        where = f"{what}: the batch of {arguments}, shape {shape}"
+    check_limit("batch_states", states, f"{where}: states")
+    if out_per_state:
+        check_limit("batch_bytes", states * int(out_per_state) * 8,
+                    f"{where}: result bytes ({states} states x {int(out_per_state)} float64)")
+    return states
+
+
+def _check_own_batch(what: str, name: str, shape: tuple[int, ...], core_ndim: int, out_per_state: int) -> None:
+    if len(shape) >= core_ndim:
+        lead = shape[: len(shape) - core_ndim]
+        check_batch(what, lead, out_per_state, name)
+
+
+def batched_states(what: str, m: int, out_per_state: int = 0, **arrays: Any) -> dict[str, np.ndarray]:
+    """The one validation path of a batched call: each keyword array as a finite float64 array of shape
+    ``(..., m)`` (:func:`as_float_array`; ``None`` passes through for every array but the first), their
+    batch shapes broadcast (:func:`batch_shape`), and the broadcast batch checked with
+    :func:`check_batch` (``out_per_state`` result entries per state) — each array's own batch before it is
+    converted, the broadcast one before anything is computed.
+
+    >>> import numpy as np
+    >>> q = np.broadcast_to(np.zeros(3), (10**9, 3))            # 1e9 states, no memory
+    >>> batched_states("f", 3, 3, q=q)
+    Traceback (most recent call last):
+    ...
+    ValueError: f: the batch of q, shape (1000000000,): states = 1000000000 exceeds the limit of 10000000 (states in one batched call, after broadcasting the arguments' batch shapes); set the environment variable DVRK_MODEL_MAX_BATCH_STATES to raise it
+    """
+    first = next(iter(arrays), None)
+    out = {k: None if (v is None and k != first) else
+           as_float_array(k, v, (m,), batch=True, batch_of=what, out_per_state=out_per_state)
+           for k, v in arrays.items()}
+    given = {k: (v, 1) for k, v in out.items() if v is not None}
+    if len(given) > 1:
+        batch = batch_shape(**given)
+        check_batch(what, batch, out_per_state,
+                    ", ".join(f"{k} {v.shape[:-1]}" for k, (v, _) in given.items()))
+    return out
 
 
 def _max_abs(v: Any) -> float | None:

@@ -87,7 +87,7 @@ from typing import Any
 
 import numpy as np
 
-from ._validate import as_float_array, batch_shape
+from ._validate import as_float_array, batched_states
 from .arm import Arm, load_arm
 from .psm import PSM
 
@@ -201,15 +201,11 @@ def affine_map(tool: str | None = None, *, tool_length: float | None = None,
     return np.diag(_signs(arm)), _offset(arm, tool, tool_length)
 
 
-def _vectors(m: int, **arrays: Any) -> dict[str, np.ndarray | None]:
+def _vectors(what: str, m: int, out: int = 0, **arrays: Any) -> dict[str, np.ndarray | None]:
     """Validate (..., m) arrays (None passes through, except for the first: the positions or efforts
-    themselves); their batch shapes must broadcast."""
-    first = next(iter(arrays))
-    out = {k: None if (v is None and k != first) else as_float_array(k, v, (m,), batch=True) for k, v in arrays.items()}
-    given = {k: (v, 1) for k, v in out.items() if v is not None}
-    if len(given) > 1:
-        batch_shape(**given)
-    return out
+    themselves); their batch shapes must broadcast and the batch be within the batch limits
+    (:func:`~dvrk_model._validate.batched_states`, checked before anything is allocated)."""
+    return batched_states(f"dvrk.{what}", m, out or m, **arrays)
 
 
 # ---- joints and efforts ----------------------------------------------------------------------
@@ -223,7 +219,7 @@ def joints_from_dvrk(q: Any, qd: Any = None, qdd: Any = None, tool: str | None =
     ``tool``/``tool_length`` set the insertion offset (see :func:`tool_length_of`); ``arm`` a name or a PSM.
     """
     S = _signs(arm)
-    v = _vectors(S.size, q=q, qd=qd, qdd=qdd)
+    v = _vectors("joints_from_dvrk", S.size, q=q, qd=qd, qdd=qdd)
     s = _offset(arm, tool, tool_length)
     return (v["q"] * S + s,
             None if v["qd"] is None else v["qd"] * S,
@@ -235,7 +231,7 @@ def joints_to_dvrk(qbar: Any, qbar_d: Any = None, qbar_dd: Any = None, tool: str
                    arm: Any = "classic") -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
     """Home coordinates → dVRK joint values: ``(q, q̇, q̈) = (S (q̄ − s), S q̄̇, S q̄̈)``; inverse of :func:`joints_from_dvrk`."""
     S = _signs(arm)
-    v = _vectors(S.size, qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
+    v = _vectors("joints_to_dvrk", S.size, qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
     s = _offset(arm, tool, tool_length)
     return ((v["qbar"] - s) * S,
             None if v["qbar_d"] is None else v["qbar_d"] * S,
@@ -245,13 +241,13 @@ def joints_to_dvrk(qbar: Any, qbar_d: Any = None, qbar_dd: Any = None, tool: str
 def efforts_from_dvrk(tau: Any, *, arm: Any = "classic") -> np.ndarray:
     """dVRK joint efforts (..., m) [N·m or N] → home-coordinate efforts ``τ̄ = S τ`` (power-preserving)."""
     S = _signs(arm)
-    return as_float_array("tau", tau, (S.size,), batch=True) * S
+    return _vectors("efforts_from_dvrk", S.size, tau=tau)["tau"] * S
 
 
 def efforts_to_dvrk(tau_bar: Any, *, arm: Any = "classic") -> np.ndarray:
     """Home-coordinate efforts ``τ̄`` (..., m) → dVRK joint efforts ``τ = S τ̄`` (e.g. of ``PSM.rnea``)."""
     S = _signs(arm)
-    return as_float_array("tau_bar", tau_bar, (S.size,), batch=True) * S
+    return _vectors("efforts_to_dvrk", S.size, tau_bar=tau_bar)["tau_bar"] * S
 
 
 # ---- frames ----------------------------------------------------------------------------------
@@ -265,9 +261,11 @@ def tool_pose(q: Any, arm: Any = None, tool: str | None = None, *,
     :class:`~dvrk_model.PSM` (default ``"classic"``; the tool pose does not depend on its geometry).
     """
     desc, _ = _resolve(arm)
+    model = _model(arm)
+    q = _vectors("tool_pose", len(model.joint_names), 16 * (model.n + 1), q=q)["q"]
     qbar = joints_from_dvrk(q, tool=tool, tool_length=tool_length, arm=arm)[0]
     c = desc.controller
-    return _homogeneous(c.base_rotation) @ _model(arm).fk(qbar) @ _homogeneous(c.tool_rotation)
+    return _homogeneous(c.base_rotation) @ model.fk(qbar) @ _homogeneous(c.tool_rotation)
 
 
 def frames(q: Any, arm: Any = None, tool: str | None = None, *,
@@ -280,8 +278,10 @@ def frames(q: Any, arm: Any = None, tool: str | None = None, *,
     controller's frame 4 is frame 5 times ``Y``). They depend on the arm's geometry.
     """
     desc, _ = _resolve(arm)
+    model = _model(arm)
+    q = _vectors("frames", len(model.joint_names), 16 * (model.n + 1), q=q)["q"]
     qbar = joints_from_dvrk(q, tool=tool, tool_length=tool_length, arm=arm)[0]
-    return _homogeneous(desc.controller.base_rotation) @ _model(arm).frames(qbar)
+    return _homogeneous(desc.controller.base_rotation) @ model.frames(qbar)
 
 
 # ---- limits and gravity ----------------------------------------------------------------------

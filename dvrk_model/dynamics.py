@@ -33,7 +33,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ._validate import as_float_array, batch_shape, finite_result
+from ._validate import as_float_array, batched_states, finite_result
 from .dh import Tree
 from .links import LinkInertial, stack_parameters
 from .newton_euler import regressor as _regressor
@@ -143,48 +143,47 @@ class TreeModel:
     def n(self) -> int:
         return self.tree.n
 
-    def _state(self, **arrays: Any) -> dict[str, np.ndarray]:
-        out = {k: as_float_array(k, v, (self.n,), batch=True) for k, v in arrays.items()}
-        batch_shape(**{k: (v, 1) for k, v in out.items()})
-        return out
+    def _state(self, what: str, out: int, **arrays: Any) -> dict[str, np.ndarray]:
+        """(..., n) arrays through the one batched path (shapes, finiteness, broadcasting, batch limits)."""
+        return batched_states(f"TreeModel.{what}", self.n, out, **arrays)
 
     def rnea(self, q: Any, qd: Any, qdd: Any) -> np.ndarray:
         """Inverse dynamics ``τ = B q̈ + C q̇ + g`` (..., n)."""
-        s = self._state(q=q, qd=qd, qdd=qdd)
+        s = self._state("rnea", self.n, q=q, qd=qd, qdd=qdd)
         tau = rnea(self.tree.table(s["q"]), self.tree.joints, s["qd"], s["qdd"], self._pi, self.g0,
                    self.tree.parents)
         return finite_result("TreeModel.rnea", tau, **s)
 
     def gravity(self, q: Any) -> np.ndarray:
         """Gravity term ``g(q)`` (..., n)."""
-        return gravity(self.tree.table(self._state(q=q)["q"]), self.tree.joints, self._pi, self.g0, self.tree.parents)
+        return gravity(self.tree.table(self._state("gravity", self.n, q=q)["q"]), self.tree.joints, self._pi, self.g0, self.tree.parents)
 
     def velocity_term(self, q: Any, qd: Any) -> np.ndarray:
         """Coriolis and centrifugal term ``C(q, q̇) q̇`` (..., n)."""
-        s = self._state(q=q, qd=qd)
+        s = self._state("velocity_term", self.n, q=q, qd=qd)
         h = velocity_term(self.tree.table(s["q"]), self.tree.joints, s["qd"], self._pi, self.tree.parents)
         return finite_result("TreeModel.velocity_term", h, **s)
 
     def mass_matrix(self, q: Any) -> np.ndarray:
         """Joint-space inertia ``B(q)`` (..., n, n), symmetric positive definite."""
-        return mass_matrix(self.tree.table(self._state(q=q)["q"]), self.tree.joints, self._pi, self.tree.parents)
+        return mass_matrix(self.tree.table(self._state("mass_matrix", self.n * self.n, q=q)["q"]), self.tree.joints, self._pi, self.tree.parents)
 
     def coriolis(self, q: Any, qd: Any) -> np.ndarray:
         """Christoffel ``C(q, q̇)`` (..., n, n): ``C q̇`` is the velocity term, ``Ḃ − 2C`` is skew."""
-        s = self._state(q=q, qd=qd)
+        s = self._state("coriolis", self.n * self.n, q=q, qd=qd)
         C = coriolis(self.tree.table(s["q"]), self.tree.joints, s["qd"], self._pi, self.tree.parents)
         return finite_result("TreeModel.coriolis", C, **s)
 
     def forward_dynamics(self, q: Any, qd: Any, tau: Any) -> np.ndarray:
         """Joint accelerations ``q̈ = B⁻¹(τ − C q̇ − g)`` (..., n)."""
-        s = self._state(q=q, qd=qd, tau=tau)
+        s = self._state("forward_dynamics", self.n, q=q, qd=qd, tau=tau)
         qdd = forward_dynamics(self.tree.table(s["q"]), self.tree.joints, s["qd"], s["tau"],
                                self._pi, self.g0, self.tree.parents)
         return finite_result("TreeModel.forward_dynamics", qdd, **s)
 
     def potential_energy(self, q: Any) -> np.ndarray:
         """``U(q) = −Σ m_i g0ᵀ p_Ci`` [J] (..., ), zero when every CoM is at the base origin."""
-        frames = self.tree.frames(self._state(q=q)["q"])
+        frames = self.tree.frames(self._state("potential_energy", 16 * (self.n + 1), q=q)["q"])
         m, h = self._pi[:, 0], self._pi[:, 1:4]
         mpc = (frames[..., 1:, :3, :3] @ h[..., None])[..., 0] + m[:, None] * frames[..., 1:, :3, 3]
         with np.errstate(all="ignore"):
@@ -193,7 +192,7 @@ class TreeModel:
 
     def kinetic_energy(self, q: Any, qd: Any) -> np.ndarray:
         """``T = ½ q̇ᵀ B(q) q̇`` [J] (..., )."""
-        s = self._state(q=q, qd=qd)
+        s = self._state("kinetic_energy", self.n * self.n, q=q, qd=qd)
         B = self.mass_matrix(s["q"])
         with np.errstate(all="ignore"):
             T = 0.5 * np.einsum("...i,...ij,...j->...", s["qd"], B, s["qd"])
@@ -201,7 +200,7 @@ class TreeModel:
 
     def regressor(self, q: Any, qd: Any, qdd: Any) -> np.ndarray:
         """The regressor ``Y`` (..., n, 10 n): ``rnea(q, qd, qdd) = Y @ parameters.ravel()``."""
-        s = self._state(q=q, qd=qd, qdd=qdd)
+        s = self._state("regressor", self.n * 10 * self.n, q=q, qd=qd, qdd=qdd)
         Y = regressor(self.tree.table(s["q"]), self.tree.joints, s["qd"], s["qdd"], self.g0, self.tree.parents)
         return finite_result("TreeModel.regressor", Y, **s)
 

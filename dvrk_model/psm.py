@@ -35,7 +35,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ._validate import SCALE_MAX, as_float_array, batch_shape, finite_result
+from ._validate import SCALE_MAX, as_float_array, batched_states, finite_result
 from .actuation import ACTUATION_TERMS, Actuation, actuation_regressor
 from .arm import Arm, ArmGeometry, Body, Geometry, JointLimits, _number, coupling_matrix, evaluate, load_arm, offsets
 from .dh import Chain, DHRow, Tree, frame_jacobian
@@ -360,36 +360,47 @@ class PSM:
         return self._replace(links=links, actuation=act)
 
     # ---- kinematics -------------------------------------------------------------------------
-    def _qbar(self, qbar: Any, name: str = "qbar") -> np.ndarray:
-        return as_float_array(name, qbar, (self._m,), batch=True)
+    def _qbar(self, qbar: Any, name: str = "qbar", what: str = "PSM", out: int = 0) -> np.ndarray:
+        """``qbar`` validated as (..., m) by the one batched path (:func:`~dvrk_model._validate.batched_states`):
+        its batch is checked against the batch limits before it is converted, with ``out`` result entries
+        per state (default: the frames of every body, what the kinematics allocate)."""
+        return batched_states(what, self._m, out or 16 * (self.n + 1), **{name: qbar})[name]
 
     def _tool_index(self) -> int:
         if self._tool is None:
             raise ValueError(f"this tree has no body {self.arm.tool_body!r} (the arm's tool body): no tool frame")
         return self._tool
 
+    def _joint_map(self, q: np.ndarray) -> np.ndarray:
+        return q @ self._A.T + self._c
+
+    def _body_frames(self, q: np.ndarray) -> np.ndarray:
+        return self.tree_model.tree.frames(self._joint_map(q))
+
     def joint_map(self, qbar: Any) -> np.ndarray:
         """The n joint variables ``q = A q̄ + c`` (..., n): θ [rad] or d [m] of each body."""
-        return self._qbar(qbar) @ self._A.T + self._c
+        return self._joint_map(self._qbar(qbar, what="PSM.joint_map", out=self.n))
 
     def dh_rows(self, qbar: Any) -> np.ndarray:
         """DH table (..., n, 4) of ``(d, θ, a, α)`` of every body at q̄ (constraints and offsets applied)."""
-        return self.tree_model.tree.table(self.joint_map(qbar))
+        return self.tree_model.tree.table(self._joint_map(self._qbar(qbar, what="PSM.dh_rows", out=4 * self.n)))
 
     def body_frames(self, qbar: Any) -> np.ndarray:
         """Frames of frame 0 and every body (..., n + 1, 4, 4), in frame 0 (origin at the RCM)."""
-        return self.tree_model.tree.frames(self.joint_map(qbar))
+        return self._body_frames(self._qbar(qbar, what="PSM.body_frames"))
 
     def frames(self, qbar: Any) -> np.ndarray:
         """Frame 0 and the frames of the bodies from the base to the tool body (..., k + 1, 4, 4), in
         frame 0; for the Classic the notes' DH frames ``T_0^i``, i = 0…5."""
         self._tool_index()
-        return self.body_frames(qbar)[..., (0,) + tuple(k + 1 for k in self._path), :, :]
+        q = self._qbar(qbar, what="PSM.frames")
+        return self._body_frames(q)[..., (0,) + tuple(k + 1 for k in self._path), :, :]
 
     def fk(self, qbar: Any) -> np.ndarray:
         """Tool frame (..., 4, 4) (the frame of the arm's tool body; the Classic's ``T_0^5``): tip
         position [m] and shaft axis ``z``, in frame 0."""
-        return self.body_frames(qbar)[..., self._tool_index() + 1, :, :]
+        k = self._tool_index()
+        return self._body_frames(self._qbar(qbar, what="PSM.fk"))[..., k + 1, :, :]
 
     def polar_fk(self, qbar: Any) -> np.ndarray:
         """Tool frame of the polar R-R-P equivalent (SPEC §6) (..., 4, 4); equals :meth:`fk`. Only for an
@@ -398,7 +409,7 @@ class PSM:
             raise ValueError(f"the arm {self.arm.name!r} declares no polar equivalent")
         chain = POLAR_CHAIN if self.arm.polar == _CLASSIC.polar and self.arm.env() == _CLASSIC.env() else \
             _polar_chain(self.arm, self.geometry)
-        return chain.fk(self._qbar(qbar))
+        return chain.fk(self._qbar(qbar, what="PSM.polar_fk", out=16 * 4))
 
     def jacobian(self, qbar: Any) -> np.ndarray:
         """Geometric Jacobian (..., 6, m) of the tool frame w.r.t. q̄: ``J_path(q) A_path`` along the
@@ -408,7 +419,8 @@ class PSM:
         """
         path = self._path
         joints = "".join(self.bodies[k].joint for k in path)
-        Jf = frame_jacobian(self.frames(qbar), joints, len(path))
+        q = self._qbar(qbar, what="PSM.jacobian")
+        Jf = frame_jacobian(self._body_frames(q)[..., (0,) + tuple(k + 1 for k in path), :, :], joints, len(path))
         return Jf @ self._A[list(path)]
 
     def rcm(self, qbar: Any) -> np.ndarray:
@@ -417,7 +429,7 @@ class PSM:
         that declares one (``[rcm]``)."""
         if self._rcm_body is None:
             raise ValueError(f"the arm {self.arm.name!r} declares no remote centre of motion on these bodies")
-        T = self.body_frames(qbar)[..., self._rcm_body + 1, :, :]
+        T = self._body_frames(self._qbar(qbar, what="PSM.rcm"))[..., self._rcm_body + 1, :, :]
         return T[..., :3, 3] + self.arm.rcm_distance(self.geometry) * T[..., :3, 2]
 
     def within_limits(self, qbar: Any) -> np.ndarray | bool:
@@ -425,17 +437,16 @@ class PSM:
 
         Kinematics and dynamics stay defined outside the limits; only this says so.
         """
-        q = self._qbar(qbar)
+        q = self._qbar(qbar, what="PSM.within_limits", out=self._m)
         ok = np.all((q >= self.limits.lower) & (q <= self.limits.upper), axis=-1)
         return bool(ok) if ok.ndim == 0 else ok
 
     # ---- reduced dynamics (SPEC §8, §12, §13) -------------------------------------------------
-    def _states(self, **arrays: Any) -> dict[str, np.ndarray]:
-        """Validate q̄-space arrays (..., m); their batch shapes must broadcast (ValueError names them)."""
-        out = {k: self._qbar(v, k) for k, v in arrays.items()}
-        if len(out) > 1:
-            batch_shape(**{k: (v, 1) for k, v in out.items()})
-        return out
+    def _states(self, what: str, out: int, **arrays: Any) -> dict[str, np.ndarray]:
+        """Validate q̄-space arrays (..., m) for the call ``what`` with ``out`` result entries per state: their
+        batch shapes must broadcast and the broadcast batch be within the batch limits (ValueError names
+        them; :func:`~dvrk_model._validate.batched_states`, checked before anything is allocated)."""
+        return batched_states(what, self._m, out, **arrays)
 
     def _finite(self, what: str, compute: Any, states: dict[str, np.ndarray]) -> np.ndarray:
         """Run ``compute()`` without floating-point warnings; ValueError (naming the inputs) unless finite."""
@@ -455,7 +466,7 @@ class PSM:
             out = self._single_state.rnea(qbar, qbar_d, qbar_dd)
             if out is not None:
                 return out
-        s = self._states(qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
+        s = self._states("PSM.rnea", self._m, qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
         return self._finite("PSM.rnea", lambda: self._evaluator.rnea(s["qbar"], s["qbar_d"], s["qbar_dd"]), s)
 
     def gravity(self, qbar: Any) -> np.ndarray:
@@ -464,7 +475,7 @@ class PSM:
             out = self._single_state.gravity(qbar)
             if out is not None:
                 return out
-        s = self._states(qbar=qbar)
+        s = self._states("PSM.gravity", self._m, qbar=qbar)
         return self._finite("PSM.gravity", lambda: self._evaluator.gravity(s["qbar"]), s)
 
     def velocity_term(self, qbar: Any, qbar_d: Any) -> np.ndarray:
@@ -473,7 +484,7 @@ class PSM:
             out = self._single_state.velocity_term(qbar, qbar_d)
             if out is not None:
                 return out
-        s = self._states(qbar=qbar, qbar_d=qbar_d)
+        s = self._states("PSM.velocity_term", self._m, qbar=qbar, qbar_d=qbar_d)
         return self._finite("PSM.velocity_term", lambda: self._evaluator.velocity_term(s["qbar"], s["qbar_d"]), s)
 
     def mass_matrix(self, qbar: Any) -> np.ndarray:
@@ -482,7 +493,7 @@ class PSM:
             out = self._single_state.mass_matrix(qbar)
             if out is not None:
                 return out
-        s = self._states(qbar=qbar)
+        s = self._states("PSM.mass_matrix", self._m * self._m, qbar=qbar)
         return self._finite("PSM.mass_matrix", lambda: self._evaluator.mass_matrix(s["qbar"]), s)
 
     def coriolis(self, qbar: Any, qbar_d: Any) -> np.ndarray:
@@ -491,7 +502,7 @@ class PSM:
             out = self._single_state.coriolis(qbar, qbar_d)
             if out is not None:
                 return out
-        s = self._states(qbar=qbar, qbar_d=qbar_d)
+        s = self._states("PSM.coriolis", self._m * self._m, qbar=qbar, qbar_d=qbar_d)
         return self._finite("PSM.coriolis", lambda: self._evaluator.coriolis(s["qbar"], s["qbar_d"]), s)
 
     def regressor(self, qbar: Any, qbar_d: Any, qbar_dd: Any) -> np.ndarray:
@@ -506,7 +517,7 @@ class PSM:
             out = self._single_state.regressor(qbar, qbar_d, qbar_dd)
             if out is not None:
                 return out
-        s = self._states(qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
+        s = self._states("PSM.regressor", self._m * len(self.parameter_names), qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
 
         def compute() -> np.ndarray:
             Y = self._evaluator.regressor(s["qbar"], s["qbar_d"], s["qbar_dd"])
@@ -531,7 +542,7 @@ class PSM:
             out = self._single_state.actuator_forces(qbar, qbar_d, qbar_dd)
             if out is not None:
                 return out
-        s = self._states(qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
+        s = self._states("PSM.actuator_forces", self._m, qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
         out = self._finite("PSM.actuator_forces", lambda: self._evaluator.actuator_forces(
             s["qbar"], s["qbar_d"], s["qbar_dd"], self.actuation), s)
         return out + self.actuation.extra_forces(s["qbar"], s["qbar_d"]) if extra else out
@@ -550,7 +561,7 @@ class PSM:
             out = self._single_state.forward_dynamics(qbar, qbar_d, tau)
             if out is not None:
                 return out
-        s = self._states(qbar=qbar, qbar_d=qbar_d, tau=tau)
+        s = self._states("PSM.forward_dynamics", self._m, qbar=qbar, qbar_d=qbar_d, tau=tau)
         if extra:                            # the extra friction terms are a bias like the others
             s["tau"] = s["tau"] - self.actuation.extra_forces(s["qbar"], s["qbar_d"])
         return self._finite("PSM.forward_dynamics", lambda: self._evaluator.forward_dynamics(
@@ -558,13 +569,14 @@ class PSM:
 
     def potential_energy(self, qbar: Any) -> np.ndarray:
         """Potential energy ``U = −Σ m_k g0ᵀ p_Ck`` [J] (...,), zero with every CoM at the origin of frame 0."""
+        q = self._qbar(qbar, what="PSM.potential_energy")
         with np.errstate(all="ignore"):
-            U = self.tree_model.potential_energy(self.joint_map(qbar))
+            U = self.tree_model.potential_energy(self._joint_map(q))
         return finite_result("PSM.potential_energy", U, qbar=qbar, g0=self.g0, parameters=self.parameters)
 
     def kinetic_energy(self, qbar: Any, qbar_d: Any) -> np.ndarray:
         """Kinetic energy ``½ q̄̇ᵀ (B̄ + I_a) q̄̇`` [J] (...,) (rotor inertia included)."""
-        s = self._states(qbar=qbar, qbar_d=qbar_d)
+        s = self._states("PSM.kinetic_energy", self._m * self._m, qbar=qbar, qbar_d=qbar_d)
         B = self.mass_matrix(s["qbar"]) + np.diag(self.actuation.armature)
         with np.errstate(all="ignore"):
             T = 0.5 * np.einsum("...i,...ij,...j->...", s["qbar_d"], B, s["qbar_d"])
@@ -572,7 +584,7 @@ class PSM:
 
     def dissipated_power(self, qbar_d: Any) -> np.ndarray:
         """Power [W] (...,) that joint friction takes out of the arm at ``qbar_d`` (≥ 0)."""
-        return self.actuation.dissipation(self._qbar(qbar_d, "qbar_d"))
+        return self.actuation.dissipation(self._qbar(qbar_d, "qbar_d", what="PSM.dissipated_power", out=self._m))
 
     # ---- compensation (holding torque, feed-forward) --------------------------------------------
     def holding_forces(self, qbar: Any) -> np.ndarray:
@@ -580,7 +592,7 @@ class PSM:
         ``actuator_forces(q̄, 0, 0) = ḡ(q̄) + f_o`` — gravity, the joint offsets (the identified yaw
         offset is ≈ 0.95 N·m, as large as the yaw gravity torque) and every other static term of the
         friction model. :meth:`gravity` alone does not hold the identified arm."""
-        q = self._qbar(qbar)
+        q = self._qbar(qbar, what="PSM.holding_forces", out=self._m)
         zero = np.zeros(q.shape)
         return self.actuator_forces(q, zero, zero)
 
@@ -591,7 +603,7 @@ class PSM:
         ``velocity_scale`` ``v_s`` (3,) [rad/s, rad/s, m/s], > 0: default :data:`VELOCITY_SCALE`
         (0.02 rad/s, 0.02 rad/s, 0.002 m/s); at ``|q̄̇| = 2 v_s`` the term is 96 % of ``f_c``.
         """
-        s = self._states(qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
+        s = self._states("PSM.feedforward", self._m, qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
         vs = smooth_velocity_scale(velocity_scale, self.arm.units)
         qd = s["qbar_d"]
         fc = self.actuation.coulomb
