@@ -4,7 +4,7 @@ The arm is defined once, in :mod:`dvrk_model.model` (a tree of bodies with DH ro
 joint couplings); the core (:mod:`dh`, :mod:`model`, :mod:`psm`, :mod:`newton_euler`,
 :mod:`dynamics`, :mod:`links`, :mod:`backends`, :mod:`dvrk`) depends on numpy only. Pinocchio and yourdfpy
 are used by the URDF export and the cross-checks (:mod:`dvrk_model.urdf`,
-:mod:`dvrk_model.check`). See SPEC.md for the mathematics.
+:mod:`dvrk_model.check`). See docs/model.md for the mathematics.
 
 >>> import dvrk_model
 >>> arm = dvrk_model.PSM()

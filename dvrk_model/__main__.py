@@ -25,7 +25,7 @@ __all__ = ["COMMANDS", "main", "available_commands"]
 
 #: command → (candidate module paths, one line of what it does)
 COMMANDS: dict[str, tuple[tuple[str, ...], str]] = {
-    "check": (("dvrk_model.check",), "cross-check the model against Pinocchio, yourdfpy, MuJoCo and SPEC identities"),
+    "check": (("dvrk_model.check",), "cross-check the model against Pinocchio, yourdfpy, MuJoCo and the identities of docs/model.md"),
     "urdf": (("dvrk_model.urdf",), "write the arm's URDF (inertials, mimic joints)"),
     "mjcf": (("dvrk_model.mujoco", "dvrk_model.mjcf"), "write the arm's MJCF for MuJoCo"),
     "identify": (("dvrk_model.identify",), "identify the dynamic parameters from a recording"),

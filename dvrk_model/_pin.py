@@ -1,7 +1,7 @@
 """Pinocchio helpers for the cross-checks: two readings of one URDF, the maps to the package's coordinates,
 and the pin 4.1.0 mimic workarounds.
 
-Source: SPEC.md §8, §10, §12, §13; the URDF's layout and values: :mod:`dvrk_model.urdf`.
+Source: docs/model.md §7–§10, §14; the URDF's layout and values: :mod:`dvrk_model.urdf`.
 One URDF with ``<mimic>`` joints is read twice:
 
 - ``mimic=True``: every coupled body but the three driving ones becomes ``JointModelMimic``;
@@ -43,13 +43,13 @@ import numpy as np
 __all__ = ["build_models", "Readings", "crba", "frame_id", "body_frame_id", "frame_pose", "frame_jacobian",
            "PIN_ORDER", "to_pin_order"]
 
-#: Pinocchio's ``toDynamicParameters`` order as indices into SPEC §13's
+#: Pinocchio's ``toDynamicParameters`` order as indices into docs/model.md §10's
 #: (m, h_x, h_y, h_z, I_xx, I_xy, I_xz, I_yy, I_yz, I_zz): m, h, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz.
 PIN_ORDER = np.array([0, 1, 2, 3, 4, 5, 7, 6, 8, 9])
 
 
 def to_pin_order(pi: Any) -> np.ndarray:
-    """Standard parameters (..., 10) in SPEC §13's order → Pinocchio's ``toDynamicParameters`` order."""
+    """Standard parameters (..., 10) in docs/model.md §10's order → Pinocchio's ``toDynamicParameters`` order."""
     return np.asarray(pi, dtype=float)[..., PIN_ORDER]
 
 
@@ -213,7 +213,7 @@ class Readings:
     def parameter_map(self) -> np.ndarray:
         """``M`` (10 (njoints − 1), 10 n): Pinocchio's dynamic parameters of the tree reading's joints
         (``model.inertias[i].toDynamicParameters()`` stacked) = ``M π`` with π the package's body
-        parameters (SPEC §13, each about its DH frame's origin).
+        parameters (docs/model.md §10, each about its DH frame's origin).
 
         Body k's block is Pinocchio's order of ``parameter_frame_matrix(T)``, ``T`` its DH frame in
         the frame of the joint that carries it: its own link frame ``L_k`` (``T = N_k``) for a moving

@@ -204,10 +204,10 @@ class Body:
 
 @dataclass(frozen=True)
 class Geometry:
-    """The four parameters of the PSM Classic's and the notes' arm (SPEC §2), defaults of SPEC §11.
+    """The four parameters of the PSM Classic's and the notes' arm (docs/model.md §2), defaults of docs/model.md §13.
 
     ``b`` [m] short side of the parallelogram (P1P2, P3P0); ``e`` [m] long side
-    (P0P1, P2P3); ``sigma`` [rad] in-plane pitch-pivot offset angle (0 on the dVRK: SPEC §11);
+    (P0P1, P2P3); ``sigma`` [rad] in-plane pitch-pivot offset angle (0 on the dVRK: docs/model.md §13);
     ``gamma`` [rad] angle of the tool-holder triangle P3 P4 P0 (|P3P4| = b sin γ, |P4P0| = b cos γ).
     Other arms name their own geometry (:attr:`Arm.geometry`); their models carry a
     :class:`ArmGeometry`.

@@ -1,9 +1,9 @@
 """Standard (distal) Denavit–Hartenberg chains: transforms, forward kinematics, Jacobians.
 
 Source: Siciliano, Sciavicco, Villani, Oriolo, *Robotics: Modelling, Planning
-and Control* (Springer 2009), §2.8 and §3.1; SPEC.md §1.
+and Control* (Springer 2009), §2.8 and §3.1; docs/model.md §1.
 
-Glossary (SPEC's symbols)
+Glossary (the symbols of docs/model.md)
 -------------------------
 ``d, θ, a, α``  DH parameters of row i: ``A_i = Rot_z(θ) Trans_z(d) Trans_x(a) Rot_x(α)``
                 maps coordinates in frame i to frame i−1.
@@ -153,7 +153,7 @@ class Chain(Tree):
 def dh_transforms(table: Any) -> np.ndarray:
     """Link transforms ``A_i`` of a DH table ``(..., n, 4)``: shape ``(..., n, 4, 4)``.
 
-    ``A_i = Rot_z(θ_i) Trans_z(d_i) Trans_x(a_i) Rot_x(α_i)`` (SPEC §1).
+    ``A_i = Rot_z(θ_i) Trans_z(d_i) Trans_x(a_i) Rot_x(α_i)`` (docs/model.md §1).
     """
     table = np.asarray(table)
     d, th, a, al = (table[..., k] for k in range(4))

@@ -1,7 +1,7 @@
 """Fit a standard-DH table to a Pinocchio model of a serial arm, and check the DH Newton–Euler against it.
 
 A URDF places a frame on each link wherever its author liked; the DH convention
-(SPEC §1) puts frame i−1 with ``z_{i-1}`` on the axis of joint i. Both describe
+(docs/model.md §1) puts frame i−1 with ``z_{i-1}`` on the axis of joint i. Both describe
 the same rigid links, so for each link i there is a *constant* transform ``X_i``
 from the URDF (Pinocchio joint) frame of link i to DH frame i:
 

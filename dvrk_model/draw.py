@@ -1,6 +1,6 @@
 """A drawing of the PSM (without wrist) at a configuration q̄: every body of its tree, DH frames, RCM, tool axis.
 
-Source: SPEC.md §2–§5, §12. Every point comes from :meth:`dvrk_model.PSM.body_frames`
+Source: docs/model.md §2–§5, §7. Every point comes from :meth:`dvrk_model.PSM.body_frames`
 (frame 0 and the DH frame of each body of ``arm.bodies``, in frame 0, metres): P0 = O0 is
 the remote centre of motion (RCM). Body k is drawn as its DH row, from its parent's frame
 origin along the parent's z by ``d_k`` and then along its own x by ``a_k`` to its own frame
@@ -8,7 +8,7 @@ origin (a straight segment when one of the two is zero), solid, in its own colou
 (:func:`body_colors`, in the order of the body list), labelled with its name, joint type and
 coupling. On the notes' chain (the first five bodies) P1…P4 are the origins of frames 1…4 and
 the tool tip is O5 = P4 + d5 z4; the side P3–P0 that closes the parallelogram P0 P1 P2 P3 (no
-body of the notes' chain: the RCM constraint of SPEC §4 stands for it) is dashed; the tool
+body of the notes' chain: the RCM constraint of docs/model.md §4 stands for it) is dashed; the tool
 axis (the line of z4 = z5, which passes through the RCM) is dash-dotted. Each frame is a
 triad x (red), y (green), z (blue), numbered as in ``body_frames``.
 

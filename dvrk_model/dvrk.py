@@ -1,6 +1,6 @@
 """The dVRK's own joint conventions: joint values, efforts, frames, limits and gravity of a real PSM.
 
-Source: SPEC.md §5, §6, §11, §12; ``ref/dvrk-psm.md`` §1–§2 (sawIntuitiveResearchKit
+Source: docs/model.md §5, §6, §7, §12, §13; ``ref/dvrk-psm.md`` §1–§2 (sawIntuitiveResearchKit
 ``share/kinematic/PSM.json`` and ``share/tool/LARGE_NEEDLE_DRIVER_400006.json``; the
 dVRK Classic URDF, jhu-dvrk/dvrk_model ``urdf/Classic/PSM1.urdf.xacro``).
 
@@ -32,7 +32,7 @@ Frames
 ------
 dVRK base frame: the controller's PSM base frame (= the URDF's ``PSM_base_link``), origin
 at the RCM; at q = 0 the tool points along its −z. Package frame 0: origin at the RCM,
-``z_0`` along the yaw axis (SPEC §1). Both sit at the RCM, so the change of frame is the
+``z_0`` along the yaw axis (docs/model.md §1). Both sit at the RCM, so the change of frame is the
 constant rotation ``X`` (dVRK base ← package frame 0), no translation::
 
     X = [[0, 1, 0],     x_0 = +z_base (up), y_0 = +x_base, z_0 = +y_base,

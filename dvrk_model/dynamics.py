@@ -1,6 +1,6 @@
 """The partition ``B(q) q̈ + C(q, q̇) q̇ + g(q) = τ`` of a DH tree (or chain), built from Newton–Euler.
 
-Source: SPEC.md §8; Siciliano et al. §7.2 (Christoffel symbols) and §7.5.
+Source: docs/model.md §8–§9; Siciliano et al. §7.2 (Christoffel symbols) and §7.5.
 Every function here is :func:`dvrk_model.newton_euler.rnea` with some inputs
 zeroed, in the manner of ModernRobotics' ``MassMatrix`` / ``GravityForces``:
 
@@ -16,7 +16,7 @@ polarisation ``Σ_k c_ijk q̇_k = [h_i(e_j + q̇) − h_i(e_j − q̇)]/4``, whi
 ``C_ij``. With this C, ``Ḃ − 2C`` is skew-symmetric.
 
 Every function also takes the tree's ``parents`` and, where it says so, a constant
-projection ``A`` (n, m) to reduced coordinates q = A q̄ + c (SPEC §8: ``Aᵀ g``, ``Aᵀ B A``,
+projection ``A`` (n, m) to reduced coordinates q = A q̄ + c (docs/model.md §8–§9: ``Aᵀ g``, ``Aᵀ B A``,
 ``Aᵀ C A``, ``Aᵀ Y``), computed with m Newton–Euler calls instead of n.
 
 :class:`TreeModel` bundles a :class:`~dvrk_model.dh.Tree` or
@@ -136,7 +136,7 @@ class TreeModel:
 
     @property
     def parameters(self) -> np.ndarray:
-        """The bodies' standard parameters (n, 10) (SPEC §13), in DH frames."""
+        """The bodies' standard parameters (n, 10) (docs/model.md §10), in DH frames."""
         return self._pi
 
     @property

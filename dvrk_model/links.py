@@ -2,12 +2,12 @@
 
 A link's inertial is its mass ``m`` [kg], the position ``com`` [m] of its centre
 of mass from the origin of its DH frame i, and its inertia tensor ``inertia``
-[kg·m²] about the centre of mass, both expressed in DH frame i (SPEC §7, ``Ī_i``
+[kg·m²] about the centre of mass, both expressed in DH frame i (docs/model.md §8, ``Ī_i``
 and ``r_{i,Ci}``). Physical consistency is checked: finite numbers, ``m > 0``,
 a symmetric positive-definite inertia whose principal moments satisfy the
 triangle inequality ``I_a + I_b ≥ I_c`` (any real mass distribution does).
 
-The same body as 10 numbers that enter the dynamics linearly (SPEC §13):
+The same body as 10 numbers that enter the dynamics linearly (docs/model.md §10):
 ``π = (m, m c_x, m c_y, m c_z, I_xx, I_xy, I_xz, I_yy, I_yz, I_zz)`` with ``I`` the
 inertia about the frame's *origin*, ``I = I_C + m (cᵀc 𝟙 − c cᵀ)``
 (:attr:`LinkInertial.parameters`, :meth:`LinkInertial.from_parameters`). π is physically
@@ -33,7 +33,7 @@ __all__ = ["LinkInertial", "cylinder_inertial", "stack_parameters", "default_lin
 
 DEFAULT_LINKS_FILE = "default_links.json"
 IDENTIFIED_FILE = "identified_params.toml"
-#: Named parameter sets: identified from a real arm (dVRK bodies), or SPEC §11's representative cylinders.
+#: Named parameter sets: identified from a real arm (dVRK bodies), or docs/model.md §13's representative cylinders.
 PARAMETER_SETS = ("identified", "representative")
 _SYM_RTOL = 1e-9     # relative asymmetry accepted in an inertia tensor (rounding in files)
 _TRI_RTOL = 1e-12    # relative slack in the triangle inequality (flat bodies reach equality)
@@ -89,7 +89,7 @@ class LinkInertial:
 
     @property
     def parameters(self) -> np.ndarray:
-        """The 10 standard parameters π (SPEC §13): ``(m, m c, I_xx, I_xy, I_xz, I_yy, I_yz, I_zz)``,
+        """The 10 standard parameters π (docs/model.md §10): ``(m, m c, I_xx, I_xy, I_xz, I_yy, I_yz, I_zz)``,
         inertia about the frame origin (kg, kg·m, kg·m²)."""
         m, c = self.mass, self.com
         I = self.inertia + m * (float(c @ c) * np.eye(3) - np.outer(c, c))
@@ -197,7 +197,7 @@ def stack_parameters(links: Sequence[LinkInertial]) -> np.ndarray:
 def default_links(bodies: str = "dvrk") -> tuple[LinkInertial, ...]:
     """The default body inertials of the body set ``bodies`` (``"dvrk"`` or ``"notes"``), from the package data.
 
-    The file is written by ``scripts/make_default_links.py`` from the rule of SPEC §11
+    The file is written by ``scripts/make_default_links.py`` from the rule of docs/model.md §13
     (uniform cylinders of radius 0.02 m, CAD masses); it records that provenance next to
     the numbers. The cylinders span the segments of the *default* geometry: an arm of
     another geometry keeps these inertials unless it is given its own (e.g. from

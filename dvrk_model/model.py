@@ -5,7 +5,7 @@ The arm itself is data: ``dvrk_model/data/arms/classic.toml`` and ``notes.toml``
 knew (:func:`psm_bodies`, :data:`ACTUATED`, :data:`PITCH_AXIS_OFFSET`, …), all read from
 that data.
 
-Source: SPEC.md §2–§5 (the notes' chain), §12 (the tree of the real mechanism),
+Source: docs/model.md §2–§5 (the notes' chain), §7 (the tree of the real mechanism),
 ``ref/dvrk-psm.md`` §1–§3 (where the real bodies are). Every layer — the numeric
 Newton–Euler (:class:`dvrk_model.PSM`), the symbolic derivation
 (:mod:`dvrk_model.symbolic`), the generated code, the URDF, the check, the drawing,
@@ -14,17 +14,17 @@ nothing else writes down a DH row, a coupling or the number of joints.
 
 The arm is a kinematic tree of bodies. Body k has a parent (``-1``: DH frame 0, origin
 at the RCM, ``z_0`` the yaw axis), a constant standard-DH row ``(d, θ, a, α)`` and a
-joint variable that is an affine function of the actuated coordinates q̄ (SPEC §5, §12)::
+joint variable that is an affine function of the actuated coordinates q̄ (docs/model.md §5, §7)::
 
     q_k = A_k · q̄ + c_k        added to θ (revolute) or to d (prismatic)
 
 with ``A_k`` the body's :attr:`Body.coupling` (a row of the n×3 matrix A; zero for a body
 fixed to its parent) and ``c_k`` its :attr:`Body.offset`. q̄ = (yaw [rad], pitch [rad],
-insertion past the RCM [m]) is zero at the home pose (SPEC §5).
+insertion past the RCM [m]) is zero at the home pose (docs/model.md §5).
 
 Body sets
 ---------
-``"notes"``  the notes' serial chain of five links (SPEC §3–§5), exactly;
+``"notes"``  the notes' serial chain of five links (docs/model.md §3–§5), exactly;
 ``"dvrk"``   (default) those five first, then the bodies of the real mechanism that the
              chain does not have (mapped from the WPI-AIM tree, ref §3):
 
@@ -87,8 +87,8 @@ def psm_bodies(geometry: Any, which: str = "dvrk") -> tuple[Body, ...]:
     """The bodies of the arm for ``geometry`` (an object with ``b, e, sigma, gamma``; SymPy symbols allowed).
 
     ``which`` is ``"dvrk"`` (the Classic's real mechanism, default: ``arm="classic"``) or
-    ``"notes"`` (the five links of SPEC §3–§5: ``arm="notes"``). The first five bodies are the
-    notes' chain in both, with SPEC §4's constraints and §5's offsets as couplings:
+    ``"notes"`` (the five links of docs/model.md §3–§5: ``arm="notes"``). The first five bodies are the
+    notes' chain in both, with docs/model.md §4's constraints and §5's offsets as couplings:
     ``q = A q̄ + c``, ``c = (π, π + γ, σ − γ − π/2, −σ, b cos γ)``.
     """
     if which not in BODY_SETS:

@@ -1,7 +1,7 @@
 """Recursive Newton–Euler inverse dynamics of a standard-DH tree, in the current frame, and its regressor.
 
 Source: Siciliano et al., *Robotics: Modelling, Planning and Control*, §7.5
-(eqs. 7.107–7.111 and 7.114); SPEC.md §7 (the chain), §12 (the tree) and §13
+(eqs. 7.107–7.111 and 7.114); docs/model.md §8 (the recursion on the tree), §7 (the tree) and §10
 (the linear parameters). Nothing else lives here: the partition of the
 equations of motion is in :mod:`dvrk_model.dynamics`.
 
@@ -13,20 +13,20 @@ Glossary (every vector is expressed in frame k, the frame of body k)
 ``r``       ``r_{p(k),k}`` from O_{p(k)} to O_k, in frame k: ``Rᵀ t = (a_k, d_k sin α_k, d_k cos α_k)``
 ``w, wd``   angular velocity ω_k and acceleration ω̇_k of body k
 ``pdd``     linear acceleration p̈_k of the origin O_k (gravity folded in: p̈_0 = −g_0)
-``π_k``     the 10 standard parameters of body k (SPEC §13), about O_k, in frame k:
+``π_k``     the 10 standard parameters of body k (docs/model.md §10), about O_k, in frame k:
             ``(m, m c_x, m c_y, m c_z, I_xx, I_xy, I_xz, I_yy, I_yz, I_zz)`` with
             ``I = I_C + m (cᵀc 𝟙 − c cᵀ)``; ``h = m c`` is the first moment
 ``f, n``    force on body k from its parent and moment about O_k (body k and its subtree)
 ``z0``      ``(0, 0, 1)``: the joint axis z_{p(k)} in the parent's frame; ``Rᵀ z0`` is it in frame k
 
-Forward (parents first), as SPEC §7 with the parent's state in place of link i−1's.
-Backward (children first), linear in π (SPEC §13)::
+Forward (parents first), as docs/model.md §8 with the parent's state in place of link i−1's.
+Backward (children first), linear in π (docs/model.md §10)::
 
     f_k = m p̈_k + ω̇_k × h + ω_k × (ω_k × h)           + Σ_children R_j f_j
     n_k = I ω̇_k + ω_k × (I ω_k) + h × p̈_k             + Σ_children (R_j n_j + t_j × R_j f_j)
     τ_k = (Rᵀ z0) · f_k   (prismatic)      τ_k = (Rᵀ z0) · (n_k + r × f_k)   (revolute)
 
-(``n_k + r × f_k`` is SPEC §7's μ_k, the moment about O_{p(k)}; with ``h = m r_{k,Ck}``
+(``n_k + r × f_k`` is docs/model.md §8's μ_k, the moment about O_{p(k)}; with ``h = m r_{k,Ck}``
 and ``I = Ī + m(…)`` the two forms are equal.) Because every term is linear in π,
 running the same backward pass on the columns of ``∂(f, n)/∂π_k`` instead of on
 (f, n) gives the regressor ``Y`` with ``τ = Y π`` (Atkeson, An, Hollerbach 1986).
@@ -48,7 +48,7 @@ from .dh import dh_transforms
 
 __all__ = ["rnea", "regressor", "N_BODY_PARAMETERS", "BODY_PARAMETER_NAMES"]
 
-#: The standard parameters of one body, in SPEC §13's order.
+#: The standard parameters of one body, in docs/model.md §10's order.
 BODY_PARAMETER_NAMES = ("m", "mx", "my", "mz", "Ixx", "Ixy", "Ixz", "Iyy", "Iyz", "Izz")
 N_BODY_PARAMETERS = len(BODY_PARAMETER_NAMES)
 
@@ -88,7 +88,7 @@ def _dtype(*arrays: Any) -> type:
 def _forward(table: np.ndarray, joints: str, qd: np.ndarray, qdd: np.ndarray, g0: Any,
              parents: Sequence[int], dt: type) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray],
                                                          list[np.ndarray]]:
-    """Transforms ``A_k`` and ω_k, ω̇_k, p̈_k of every body (parents first; SPEC §7 forward pass)."""
+    """Transforms ``A_k`` and ω_k, ω̇_k, p̈_k of every body (parents first; docs/model.md §8 forward pass)."""
     A = dh_transforms(table)
     batch = np.broadcast_shapes(table.shape[:-2], qd.shape[:-1], qdd.shape[:-1])
     z0 = np.array([0, 0, 1], dtype=dt)

@@ -10,7 +10,7 @@ of :class:`~dvrk_model.PSM`); any other key is an error that names it::
                                       # (dvrk only, its default) or "representative" (notes' default)
     g0 = [-9.81, 0.0, 0.0]            # gravity acceleration in frame 0, m/s²
 
-    [geometry]                        # SPEC §2 (any subset of the four)
+    [geometry]                        # docs/model.md §2 (any subset of the four)
     b = 0.15                          # m
     e = 0.516                         # m
     sigma = 0.0                       # rad
@@ -25,10 +25,10 @@ of :class:`~dvrk_model.PSM`); any other key is an error that names it::
     mass = 1.4705                     # kg
     com = [x, y, z]                   # m, centre of mass from the frame's origin
     inertia = [[...], [...], [...]]   # kg·m², about the centre of mass
-    [links.pitch_back]                # ... or the 10 standard parameters (SPEC §13), about the origin:
+    [links.pitch_back]                # ... or the 10 standard parameters (docs/model.md §10), about the origin:
     parameters = [m, mx, my, mz, Ixx, Ixy, Ixz, Iyy, Iyz, Izz]   # kg, kg·m, kg·m² (not both forms)
 
-    [actuation.yaw]                   # per actuated joint, by name (SPEC §13); each key defaults to 0
+    [actuation.yaw]                   # per actuated joint, by name (docs/model.md §10); each key defaults to 0
     coulomb = 0.0                     # N·m (N for insertion), ≥ 0
     viscous = 0.0                     # N·m·s/rad (N·s/m), ≥ 0
     offset = 0.0                      # N·m (N)
@@ -488,7 +488,7 @@ def dumps(arm: PSM, description: str | None = None, provenance: Mapping[str, Any
         f"bodies = {_tstr(arm.body_set)}    # {' or '.join(map(repr, BODY_SETS))}",
         f"g0 = {_tlist(arm.g0)}    # gravity acceleration in frame 0 (origin at the RCM, z0 = yaw axis), m/s²",
         "",
-        "[geometry]    # SPEC §2",
+        "[geometry]    # docs/model.md §2",
         f"b = {_t(g.b)}    # m, parallelogram short side",
         f"e = {_t(g.e)}    # m, parallelogram long side",
         f"sigma = {_t(g.sigma)}    # rad, pitch-pivot offset angle",

@@ -1,6 +1,6 @@
 """The da Vinci Patient Side Manipulator without its wrist: a tree of bodies driven by three joints.
 
-Source: SPEC.md §2–§6, §8, §11–§13 (the class notes' "Kinematics of da Vinci's
+Source: docs/model.md §2–§10, §13 (the class notes' "Kinematics of da Vinci's
 links" and "Relation with the reduced links formulation", and the real arm's tree).
 
 Coordinates
@@ -9,14 +9,14 @@ Coordinates
                         pitch [rad], insertion past the RCM [m] (:data:`~dvrk_model.model.ACTUATED`);
 ``q = A q̄ + c``          the n joint variables of the bodies (the arm's description,
                         :mod:`dvrk_model.arm` and ``dvrk_model/data/arms/*.toml``; for the Classic
-                        the first five are SPEC §3's ``(θ1, θ2, θ3, θ4, d5)``).
+                        the first five are docs/model.md §3's ``(θ1, θ2, θ3, θ4, d5)``).
 
 Frame 0 has its origin at the remote centre of motion (RCM) and ``z_0`` along the yaw
 axis; frame 5 (of body ``insertion``) is the tool tip, with ``z_5`` along the tool shaft.
 At home (q̄ = 0) the tool axis is ``−x_0`` and the tip is at the RCM. Units: m, rad, kg,
 N, N·m. The dVRK's own joint values and base frame: :mod:`dvrk_model.dvrk`.
 
-Dynamics (SPEC §8, §12, §13) are those of every body of the tree reduced by virtual
+Dynamics (docs/model.md §7–§10) are those of every body of the tree reduced by virtual
 work: ``τ̄ = Aᵀ τ(A q̄ + c, A q̄̇, A q̄̈)``, ``B̄ = Aᵀ B A``, ``C̄ = Aᵀ C A``, ``ḡ = Aᵀ g``
 (:meth:`PSM.rnea` and friends: rigid body only). What the motors supply adds each
 actuated joint's rotor inertia and friction (:class:`Actuation`, :mod:`dvrk_model.actuation`),
@@ -64,7 +64,7 @@ def _polar_chain(arm: Arm, geometry: Any = None) -> Chain:
     return Chain(rows)
 
 
-# Polar (R R P) equivalent seen from the RCM, in home coordinates (SPEC §6): q = q̄.
+# Polar (R R P) equivalent seen from the RCM, in home coordinates (docs/model.md §6): q = q̄.
 POLAR_CHAIN = _polar_chain(_CLASSIC)
 
 
@@ -74,7 +74,7 @@ class PSM:
 
     Parameters
     ----------
-    geometry : :class:`Geometry` (default: the arm's; for the Classic SPEC §11, σ = 0), or for an
+    geometry : :class:`Geometry` (default: the arm's; for the Classic docs/model.md §13, σ = 0), or for an
         arm with other geometry names a mapping of them.
     links : one :class:`~dvrk_model.links.LinkInertial` per body, each in its DH frame, or the name
         of a parameter set of the arm (same as ``parameters=``).
@@ -87,7 +87,7 @@ class PSM:
         :class:`~dvrk_model.model.Body` (a custom tree on the arm's actuated joints; it must hold the
         arm's tool body).
     parameters : the name of one of the arm's parameter sets (Classic: ``"identified"``, the default,
-        identified on a real arm with friction and rotor inertia; ``"representative"``, SPEC §11's
+        identified on a real arm with friction and rotor inertia; ``"representative"``, docs/model.md §13's
         cylinders) or the path of a parameter-set file (:func:`~dvrk_model.links.load_parameter_set`).
     actuation : :class:`Actuation`, friction and rotor inertia per actuated joint (default: the
         parameter set's, else none).
@@ -317,7 +317,7 @@ class PSM:
 
     @property
     def A(self) -> np.ndarray:
-        """Constant n × m matrix of ``q = A q̄ + c`` (SPEC §5, §12); also ``q̇ = A q̄̇``."""
+        """Constant n × m matrix of ``q = A q̄ + c`` (docs/model.md §5, §7); also ``q̇ = A q̄̇``."""
         return self._A
 
     @property
@@ -327,7 +327,7 @@ class PSM:
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
-        """Names of :attr:`parameters` (p,): ``body.m, body.mx, …, body.Izz`` per body (SPEC §13, about
+        """Names of :attr:`parameters` (p,): ``body.m, body.mx, …, body.Izz`` per body (docs/model.md §10, about
         the body frame's origin), then ``joint.term`` per actuated joint and actuation term."""
         return (tuple(f"{b.name}.{k}" for b in self.bodies for k in BODY_PARAMETER_NAMES)
                 + tuple(f"{j}.{t}" for j in self.arm.joint_names for t in ACTUATION_TERMS))
@@ -403,7 +403,7 @@ class PSM:
         return self._body_frames(self._qbar(qbar, what="PSM.fk"))[..., k + 1, :, :]
 
     def polar_fk(self, qbar: Any) -> np.ndarray:
-        """Tool frame of the polar R-R-P equivalent (SPEC §6) (..., 4, 4); equals :meth:`fk`. Only for an
+        """Tool frame of the polar R-R-P equivalent (docs/model.md §6) (..., 4, 4); equals :meth:`fk`. Only for an
         arm that declares one (``[polar]``)."""
         if self.arm.polar is None:
             raise ValueError(f"the arm {self.arm.name!r} declares no polar equivalent")
@@ -419,8 +419,7 @@ class PSM:
         """
         path = self._path
         joints = "".join(self.bodies[k].joint for k in path)
-        q = self._qbar(qbar, what="PSM.jacobian")
-        Jf = frame_jacobian(self._body_frames(q)[..., (0,) + tuple(k + 1 for k in path), :, :], joints, len(path))
+        Jf = frame_jacobian(self.frames(self._qbar(qbar, what="PSM.jacobian")), joints, len(path))
         return Jf @ self._A[list(path)]
 
     def rcm(self, qbar: Any) -> np.ndarray:
@@ -441,7 +440,7 @@ class PSM:
         ok = np.all((q >= self.limits.lower) & (q <= self.limits.upper), axis=-1)
         return bool(ok) if ok.ndim == 0 else ok
 
-    # ---- reduced dynamics (SPEC §8, §12, §13) -------------------------------------------------
+    # ---- reduced dynamics (docs/model.md §7–§10) -------------------------------------------------
     def _states(self, what: str, out: int, **arrays: Any) -> dict[str, np.ndarray]:
         """Validate q̄-space arrays (..., m) for the call ``what`` with ``out`` result entries per state: their
         batch shapes must broadcast and the broadcast batch be within the batch limits (ValueError names
@@ -506,7 +505,7 @@ class PSM:
         return self._finite("PSM.coriolis", lambda: self._evaluator.coriolis(s["qbar"], s["qbar_d"]), s)
 
     def regressor(self, qbar: Any, qbar_d: Any, qbar_dd: Any) -> np.ndarray:
-        """``Ȳ`` (..., m, p) with ``regressor @ parameters == actuator_forces`` (SPEC §13).
+        """``Ȳ`` (..., m, p) with ``regressor @ parameters == actuator_forces`` (docs/model.md §10).
 
         Columns: ``Aᵀ Y`` of the bodies' standard parameters (Newton–Euler structure,
         :func:`dvrk_model.newton_euler.regressor`; the evaluator's rigid regressor), then per

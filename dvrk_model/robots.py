@@ -18,7 +18,7 @@ see (d1 moves frame 0 along axis 1; row 6 only places the tool), and that the
 joint map is the identity, ``q_DH = q_URDF`` (up to the URDF's rounding of π/2 to
 1.57079632679, found as offsets of 4.9e-12 rad on joints 2 and 4).
 
-DH tables (standard DH, SPEC §1, ``θ_i = q_i``, ``a1 = a4 = a5 = a6 = 0``,
+DH tables (standard DH, docs/model.md §1, ``θ_i = q_i``, ``a1 = a4 = a5 = a6 = 0``,
 ``d2 = d3 = 0``, ``α = (π/2, 0, 0, π/2, −π/2, 0)``), from Universal Robots,
 "Parameters for calculations of kinematics and dynamics",
 https://www.universal-robots.com/articles/ur/parameters-for-calculations-of-kinematics-and-dynamics

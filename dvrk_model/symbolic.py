@@ -1,12 +1,12 @@
 """Symbolic equations of motion of the PSM's tree of bodies, derived from the package's own Newton–Euler.
 
-Source: SPEC.md §7 (Newton–Euler), §8 (partition and reduction), §9 (the notes'
-implementation section), §12 (the tree) and §13 (the linear parameters). The arm is
+Source: docs/model.md §8 (Newton–Euler, and the reduction by virtual work), §9 (the partition,
+the symbolic derivation and the generated code), §7 (the tree) and §10 (the linear parameters). The arm is
 read from its one definition, :func:`dvrk_model.model.psm_bodies`, called with SymPy
 symbols for the geometry: nothing here writes down a DH row, a coupling or the arm's
 size. SymPy is imported here and in no core module.
 
-What is derived, in home coordinates q̄ (SPEC §5), for a body set (``"dvrk"``: the
+What is derived, in home coordinates q̄ (docs/model.md §5), for a body set (``"dvrk"``: the
 real mechanism's tree, default; ``"notes"``: the notes' chain)
 ----------------------------------------------------------------------------------
 ``τ̄(q̄, q̄̇, q̄̈) = Aᵀ τ(A q̄ + c, A q̄̇, A q̄̈)``  :func:`dvrk_model.newton_euler.rnea` run on
@@ -23,11 +23,11 @@ real mechanism's tree, default; ``"notes"``: the notes' chain)
 Parameters stay symbolic, in the order of :func:`dvrk_model.parameter_layout.parameter_names`:
 the geometry ``b, e, σ, γ`` [m, m, rad, rad]; the arm's p = 10 n + 12 linear parameters
 in :attr:`dvrk_model.PSM.parameter_names` order (per body the 10 standard parameters
-about the body frame's origin in its DH frame, SPEC §13 — ``yaw_link.m`` is the symbol
+about the body frame's origin in its DH frame, docs/model.md §10 — ``yaw_link.m`` is the symbol
 ``yaw_link_m`` —, then per actuated joint ``coulomb, viscous, offset, armature``); the
 gravity acceleration ``g0 = (g0x, g0y, g0z)`` [m/s²] in frame 0 (p̈_0 = −g0). Or they are
 substituted from a :class:`~dvrk_model.PSM` (:func:`parameter_values`). The rigid-body
-equations do not contain the actuation parameters (they sit beside them, SPEC §13).
+equations do not contain the actuation parameters (they sit beside them, docs/model.md §10).
 
 Two representations
 -------------------
@@ -163,7 +163,7 @@ class Symbols:
 
     @property
     def pi(self) -> np.ndarray:
-        """The bodies' standard parameters (n, 10) (SPEC §13), object array."""
+        """The bodies' standard parameters (n, 10) (docs/model.md §10), object array."""
         return np.array(self.linear[:N_BODY_PARAMETERS * self.n], dtype=object).reshape(self.n, N_BODY_PARAMETERS)
 
     def actuation(self, term: str) -> tuple[sp.Symbol, ...]:

@@ -1,6 +1,6 @@
 """URDF of the PSM without wrist, written from the one definition of the arm, in the dVRK's joint values.
 
-Source: SPEC.md §3–§5 (DH rows, constraints, offsets), §10 (how Pinocchio reads mimic
+Source: docs/model.md §3–§5 (DH rows, constraints, offsets), §14 (how Pinocchio reads mimic
 joints), §11 (limits), §12–§13 (the tree, the linear parameters); the dVRK's joint
 conventions: :mod:`dvrk_model.dvrk`. The tree is read from ``arm.bodies``
 (:mod:`dvrk_model.model`): one link and one joint per body, nothing written down here.
@@ -22,7 +22,7 @@ link ``<body>``   one per body, named as the body: ``L_k = T_0^{p(k)} Rot_z(θ_k
 ``tool_tip``      fixed on the link of body ``TOOL_BODY`` at ``N``: the DH tool frame (tip position,
                   ``z`` along the shaft).
 ``rcm``           fixed on that body's parent link at ``N · Trans_z(b cos γ)``: the point
-                  ``p_4 + (b cos γ) z_4`` that the parallelogram keeps at the base origin (SPEC §4).
+                  ``p_4 + (b cos γ) z_4`` that the parallelogram keeps at the base origin (docs/model.md §4).
 
 Joints and their values
 -----------------------
@@ -50,7 +50,7 @@ DH row at URDF zero (all values 0, i.e. q̄ = s): ``Rot_z(θ_k + q_k⁰) Trans_z
 
 Efforts follow the values: ``τ_u = S τ̄`` (and ``σ_k τ_k`` for tree joint k), so the power
 is the same. Mimic joints are ``revolute`` or ``prismatic``, never ``continuous`` (Pinocchio
-4.1 refuses continuous mimic joints, SPEC §10), and are visited after the joint they mimic:
+4.1 refuses continuous mimic joints, docs/model.md §14), and are visited after the joint they mimic:
 Pinocchio visits the child joints of a link in the order of their names, so a mimic joint
 whose name sorts before its driving joint's, on a sibling branch, is refused —
 :func:`joint_layout` raises ``ValueError`` for such a tree.
@@ -130,10 +130,10 @@ RCM_FRAME = "rcm"
 #: (outer_yaw, outer_pitch, outer_insertion; mimics ``outer_<body>``).
 NAME_SETS = ("dvrk", "outer")
 
-# Velocity limits (rad/s, rad/s, m/s), q̄ order: representative dVRK PSM values (not in SPEC; URDF requires one).
+# Velocity limits (rad/s, rad/s, m/s), q̄ order: representative dVRK PSM values (not in docs/model.md; URDF requires one).
 DEFAULT_VELOCITY = (1.0, 1.0, 0.2)
 LIMIT_DECIMALS = 12       # position limits are written rounded to 1e-12 rad or m
-VISUAL_RADIUS = 0.02      # m, as the cylinders of SPEC §11
+VISUAL_RADIUS = 0.02      # m, as the cylinders of docs/model.md §13
 _MIN_SEGMENT = 1e-9       # m: a shorter segment gets no cylinder
 _LOCK = 1e-12             # |cos pitch| below which an rpy decomposition is treated as gimbal-locked
 
@@ -180,11 +180,11 @@ def _origin(parent: ET.Element, T: np.ndarray) -> None:
     ET.SubElement(parent, "origin", xyz=_vec(T[:3, 3]), rpy=_vec(rpy_from_matrix(T[:3, :3])))
 
 
-# ---- standard parameters under a change of frame (SPEC §13) ----------------------------------
+# ---- standard parameters under a change of frame (docs/model.md §10) ----------------------------------
 def parameter_frame_matrix(T: Any) -> np.ndarray:
     """The 10×10 matrix Φ with ``π_A = Φ π_B`` for a body whose frame B has pose ``T`` (4, 4) in frame A.
 
-    π in SPEC §13's order ``(m, h_x, h_y, h_z, I_xx, I_xy, I_xz, I_yy, I_yz, I_zz)``, h = m c the
+    π in docs/model.md §10's order ``(m, h_x, h_y, h_z, I_xx, I_xy, I_xz, I_yy, I_yz, I_zz)``, h = m c the
     first moment and I the inertia about the frame's origin. With ``T = (R, p)`` (``x_A = R x_B + p``)
     and ``c_A = R c_B + p``, the parallel-axis theorem about both origins gives, linearly in π_B::
 
@@ -405,7 +405,7 @@ def _joint_origins(arm: PSM, layout: JointLayout) -> tuple[np.ndarray, np.ndarra
 
 
 def link_parameters(arm: PSM) -> np.ndarray:
-    """Each body's standard parameters (n, 10) in its URDF link frame ``L_k`` (SPEC §13 order, about L_k's origin)."""
+    """Each body's standard parameters (n, 10) in its URDF link frame ``L_k`` (docs/model.md §10 order, about L_k's origin)."""
     N = link_offsets(arm)
     return np.array([parameters_in_frame(pi, Nk) for pi, Nk in zip(arm.tree_model.parameters, N)])
 
@@ -417,7 +417,7 @@ def _limit(x: float) -> str:
 
 def urdf_string(arm: PSM | None = None, *, names: str = "dvrk", velocity: Sequence[float] = DEFAULT_VELOCITY,
                 robot_name: str = ROBOT_NAME, tool: str | None = None) -> str:
-    """The URDF (XML text) of ``arm`` (default :class:`~dvrk_model.PSM`: the dVRK bodies, SPEC §11 parameters).
+    """The URDF (XML text) of ``arm`` (default :class:`~dvrk_model.PSM`: the dVRK bodies, docs/model.md §13 parameters).
 
     ``names``: ``"dvrk"`` or ``"outer"`` (:data:`NAME_SETS`); ``velocity``: velocity limits of the
     actuated joints (rad/s, rad/s, m/s); ``tool``: the dVRK tool (insertion shift, drawn shaft).

@@ -15,7 +15,7 @@ The gravity model's rows are rounded (π/2 as 1.570796327, insertion1's θ = 3.1
 parallelogram's angles to 6 digits), so its chain closes to ~1e-6 m only. Its own comments give
 the parallelogram's vertices at q = 0 (from pitch1's origin, in the intermediate frame's axes):
 P1 = (0, 0), P2 = (−0.0922, −0.1810), P3 = (0.24652, −0.2522), and the yaw-to-pitch1 offset
-(−0.0712, 0, −0.2913). Read as the notes' parallelogram (SPEC §2) these are exactly
+(−0.0712, 0, −0.2913). Read as the notes' parallelogram (docs/model.md §2) these are exactly
 ``b sin γ = 0.0922``, ``b cos γ = 0.181`` (P1P2 = P3P0 = b, the tool-holder triangle P3 P4 P0),
 ``e sin σ = 0.0712``, ``e cos σ = 0.24652 + 0.0922 = 0.33872`` (P0P1 = P2P3 = e, σ the in-plane
 pitch-pivot offset): the Si arm is the notes' chain with these four numbers, its RCM 0.63002 m

@@ -1,9 +1,9 @@
 """Batched dynamics on every evaluation path: every result equals the single-state hand-written reference.
 
 The reference is ``PSM(backend="newton-euler")`` called on one state at a time (the recursion of
-SPEC §7/§12 on arrays of shape (3,)). Compared with it, through the public ``PSM`` methods:
+docs/model.md §7–§8 on arrays of shape (3,)). Compared with it, through the public ``PSM`` methods:
 
-- the same backend on a whole batch (broadcasting over leading axes, SPEC §8 projections);
+- the same backend on a whole batch (broadcasting over leading axes, docs/model.md §8–§9 projections);
 - the generated code (``backend="generated"``), an independent evaluation (closed forms generated
   from the symbolic recursion, cse, an LDLᵀ solve), on each of its paths: the compiled extension
   (when it is built) and the numpy/math module — one state, batches, batches that span several

@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = 20   # per arm in the tests; the CLI default is 100
 PERTURBATION = 1e-9   # a hundred times the loosest tolerance
 
-SPEC_ROWS = {"model §4: RCM p4 + b cosγ z4 = 0", "model §4: p5 = p4 + d5 z4", "model §6: full DH T05 = polar DH T03",
+MODEL_ROWS = {"model §4: RCM p4 + b cosγ z4 = 0", "model §4: p5 = p4 + d5 z4", "model §6: full DH T05 = polar DH T03",
              "model §5: home tip at RCM, z5 = -x0"}
 PIN_MIMIC_ROWS = {
     "pin mimic: tool_tip pose = PSM.fk", "pin mimic: rcm frame at base origin", "pin mimic: link frames = DH frames",
@@ -51,8 +51,8 @@ FRICTION_ROWS = {"friction: actuator_forces - rnea = armature, Coulomb, viscous,
 YOURDFPY_ROWS = {"yourdfpy: tool_tip pose = PSM.fk", "yourdfpy: rcm frame at base origin"}
 GENERATED_METHODS = ("rnea", "mass_matrix", "coriolis", "gravity", "regressor", "actuator_forces", "forward_dynamics")
 GENERATED_ROWS = {f"generated code: {m} = Newton-Euler" for m in GENERATED_METHODS}
-EXPECTED_ROWS = SPEC_ROWS | PIN_MIMIC_ROWS | PIN_TREE_ROWS | FRICTION_ROWS | YOURDFPY_ROWS
-KINEMATIC_ROWS = SPEC_ROWS | YOURDFPY_ROWS | {
+EXPECTED_ROWS = MODEL_ROWS | PIN_MIMIC_ROWS | PIN_TREE_ROWS | FRICTION_ROWS | YOURDFPY_ROWS
+KINEMATIC_ROWS = MODEL_ROWS | YOURDFPY_ROWS | {
     "pin mimic: tool_tip pose = PSM.fk", "pin mimic: rcm frame at base origin", "pin mimic: link frames = DH frames",
     "pin mimic: tool_tip Jacobian = PSM.jacobian", "pin tree: tool_tip pose at A_u u = PSM.fk"}
 READINGS_AGREE_ROWS = {"pin tree: A^T rnea = pin mimic rnea", "pin tree: A^T M A = pin mimic crba"}
@@ -302,14 +302,14 @@ WRONG_URDFS = [
     # pitch_back turns with pitch (pitch_bottom only translates: its inertia tensor is not in B̄)
     ("stale inertia tensor", lambda: _stiffer(1),
      ({"pin mimic: crba (WORLD) = PSM.mass_matrix", "pin tree: crba = tree B(q)"}, KINEMATIC_ROWS)),
-    # the tool pose does not depend on b, e, σ, γ (SPEC §6); the link frames and the dynamics do on b (with
+    # the tool pose does not depend on b, e, σ, γ (docs/model.md §6); the link frames and the dynamics do on b (with
     # the inertials fixed in the DH frames, e only slides bodies along the yaw axis or translates them: the
     # reduced dynamics do not change, the tree's do)
     ("stale geometry", lambda: urdf_string(_ne(geometry=Geometry(b=0.155))),
      ({"pin mimic: link frames = DH frames", "pin mimic: rnea = PSM.rnea", "pin mimic: crba (WORLD) = PSM.mass_matrix",
        "pin tree: A^T Y M = PSM.regressor (bodies)", "pin tree: rnea = tree Newton-Euler"},
       {"pin mimic: tool_tip pose = PSM.fk", "yourdfpy: tool_tip pose = PSM.fk",
-       "pin tree: tool_tip pose at A_u u = PSM.fk"} | SPEC_ROWS)),
+       "pin tree: tool_tip pose at A_u u = PSM.fk"} | MODEL_ROWS)),
     # yaw turning the other way: a mirrored yaw, so every tool pose, the link frames and the Jacobian
     # disagree; the axis still passes through the RCM, so the rcm rows pass
     ("flipped yaw axis", lambda: _edit(_u(), '<axis xyz="0.0 0.0 -1.0" />', '<axis xyz="0.0 0.0 1.0" />', joint="yaw"),

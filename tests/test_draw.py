@@ -1,10 +1,10 @@
-"""The arm drawing (dvrk_model.draw): what is drawn has the geometry of SPEC §2 and §12, and the CLI behaves.
+"""The arm drawing (dvrk_model.draw): what is drawn has the geometry of docs/model.md §2, §7, and the CLI behaves.
 
 Independent computation: the side lengths of the parallelogram and of the tool-holder
 triangle, |P0P1| = |P2P3| = e, |P1P2| = |P3P0| = b, |P3P4| = b sin γ, |P4P0| = b cos γ
-(SPEC §2), read back from the drawn lines, in 3-d and in the side view (which must show the
+(docs/model.md §2), read back from the drawn lines, in 3-d and in the side view (which must show the
 parallelogram in true shape at any yaw); the tool axis through the RCM; and for the real
-mechanism's bodies (SPEC §12, ref §2–§3): the second long link parallel to the first and
+mechanism's bodies (docs/model.md §7; the dVRK Classic URDF): the second long link parallel to the first and
 PITCH_AXIS_OFFSET away along the pitch axis (the normal of the parallelogram's plane), its
 front side ending at the RCM shifted by the same offset, and the insertion stage moving
 opposite to the tool (its end at −tip, the RCM being the origin).
@@ -51,7 +51,7 @@ def _chord(p):
 
 
 def _expected_lengths(g):
-    """Chord lengths of the notes' bodies and the two constraint lines (SPEC §2)."""
+    """Chord lengths of the notes' bodies and the two constraint lines (docs/model.md §2)."""
     return {"yaw_link": g.e, "pitch_back": g.b, "pitch_bottom": g.e, "pitch_end": g.b * np.sin(g.gamma),
             "closing side P3–P0 (constraint)": g.b, "P4–P0 (b cos γ)": g.b * np.cos(g.gamma)}
 

@@ -1,4 +1,4 @@
-"""The partition B q̈ + C q̇ + g = τ (SPEC §8, §12) and the PSM's reduced dynamics, by identities,
+"""The partition B q̈ + C q̇ + g = τ (docs/model.md §7–§9) and the PSM's reduced dynamics, by identities,
 on the notes' chain, the dVRK tree and random trees (random parents, couplings, bodies).
 
 Independent computations used here:
@@ -214,7 +214,7 @@ def test_forward_dynamics_inverts_actuator_forces(backend):
 
 
 def test_reduced_dynamics_is_projection(backend):
-    """SPEC §8: τ̄ = Aᵀ τ(φ(q̄), A q̄̇, A q̄̈), B̄ = Aᵀ B A, C̄ = Aᵀ C A, ḡ = Aᵀ g, for random arms."""
+    """docs/model.md §8–§9: τ̄ = Aᵀ τ(φ(q̄), A q̄̇, A q̄̈), B̄ = Aᵀ B A, C̄ = Aᵀ C A, ḡ = Aᵀ g, for random arms."""
     rng = np.random.default_rng(SEED + 9)
     for arm in _arms(rng, 5, backend):
         A = arm.A

@@ -1,6 +1,6 @@
-"""Kinematics of the PSM (SPEC §1–§6) and of generic DH chains, checked against identities.
+"""Kinematics of the PSM (docs/model.md §1–§6) and of generic DH chains, checked against identities.
 
-Every expected value is an identity of SPEC.md, a textbook closed form or a
+Every expected value is an identity of docs/model.md, a textbook closed form or a
 finite difference — never a number taken from the code's own output.
 """
 
@@ -44,7 +44,7 @@ def test_planar_2r_closed_form():
 
 
 def test_dh_transform_is_the_product_of_elementary_motions():
-    """A = Rot_z(θ) Trans_z(d) Trans_x(a) Rot_x(α) (SPEC §1), built here from 4×4 factors."""
+    """A = Rot_z(θ) Trans_z(d) Trans_x(a) Rot_x(α) (docs/model.md §1), built here from 4×4 factors."""
     rng = np.random.default_rng(SEED)
     for d, th, a, al in rng.uniform(-2, 2, (20, 4)):
         c, s = np.cos(th), np.sin(th)
@@ -65,7 +65,7 @@ def test_prismatic_variable_adds_to_d():
 # ---- PSM identities --------------------------------------------------------------------------
 
 def test_rcm_identity_random_geometries():
-    """SPEC §4: p_4 + (b cos γ) z_4 = 0 and p_5 = p_4 + d5 z_4, for every q̄ and geometry."""
+    """docs/model.md §4: p_4 + (b cos γ) z_4 = 0 and p_5 = p_4 + d5 z_4, for every q̄ and geometry."""
     rng = np.random.default_rng(SEED)
     worst = 0.0
     for arm in _arms(rng):
@@ -81,7 +81,7 @@ def test_rcm_identity_random_geometries():
 
 
 def test_fk_equals_polar_fk():
-    """SPEC §6: T_0^5(full, φ(q̄)) = T_0^3(polar, q̄), position and orientation."""
+    """docs/model.md §6: T_0^5(full, φ(q̄)) = T_0^3(polar, q̄), position and orientation."""
     rng = np.random.default_rng(SEED + 1)
     worst = 0.0
     for arm in _arms(rng):
@@ -103,7 +103,7 @@ def test_polar_fk_closed_form():
 
 
 def test_home_pose():
-    """SPEC §5: at q̄ = 0 the tool axis is −x0, the tip is at the RCM, and q = c."""
+    """docs/model.md §5: at q̄ = 0 the tool axis is −x0, the tip is at the RCM, and q = c."""
     rng = np.random.default_rng(SEED + 3)
     for arm in _arms(rng):
         g = arm.geometry
@@ -118,7 +118,7 @@ def test_home_pose():
 
 
 def test_joint_map_is_affine_with_A():
-    """q = A q̄ + c with SPEC §5's A for the notes' chain; the dVRK tree's extra bodies move with
+    """q = A q̄ + c with docs/model.md §5's A for the notes' chain; the dVRK tree's extra bodies move with
     −pitch (pitch_top, translating), +pitch (pitch_front) and −insertion (insertion_stage)."""
     rng = np.random.default_rng(SEED + 4)
     arm = PSM(geometry=random_geometry(rng), links=random_links(rng, 8))
@@ -138,7 +138,7 @@ def test_joint_map_is_affine_with_A():
 
 
 def test_dh_rows_match_spec_table():
-    """SPEC §4's reduced table, rows (d, θ, a, α), written out here from the SPEC."""
+    """docs/model.md §4's reduced table, rows (d, θ, a, α), written out here from docs/model.md."""
     rng = np.random.default_rng(SEED + 5)
     arm = PSM(geometry=random_geometry(rng))
     b, e, s, g = arm.geometry.b, arm.geometry.e, arm.geometry.sigma, arm.geometry.gamma
@@ -153,7 +153,7 @@ def test_dh_rows_match_spec_table():
 
 
 def test_parallelogram_is_one():
-    """|P0P1| = |P2P3| = e, |P1P2| = |P3P0| = b, P1P2 ∥ P3P0 (SPEC §2), and the tool-holder triangle."""
+    """|P0P1| = |P2P3| = e, |P1P2| = |P3P0| = b, P1P2 ∥ P3P0 (docs/model.md §2), and the tool-holder triangle."""
     rng = np.random.default_rng(SEED + 6)
     for arm in _arms(rng):
         g = arm.geometry

@@ -1,4 +1,4 @@
-"""Link inertials: validation, the cylinder rule of SPEC §11, and the stored default data."""
+"""Link inertials: validation, the cylinder rule of docs/model.md §13, and the stored default data."""
 
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ from dvrk_model import Geometry, LinkInertial, cylinder_inertial, default_links
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# SPEC §11 masses (kg), copied from the SPEC table
-SPEC_MASSES = [1.4705, 0.98494, 0.44569, 2.091, 0.22491]
+# the masses (kg) of the table of docs/model.md §13, copied from it
+MODEL_MASSES = [1.4705, 0.98494, 0.44569, 2.091, 0.22491]
 RADIUS, L_TOOL = 0.02, 0.4162
 
 
@@ -29,18 +29,18 @@ def _script():
 def test_script_reproduces_stored_data():
     stored = (ROOT / "dvrk_model" / "data" / "default_links.json").read_text()
     assert _script().render() == stored, "scripts/make_default_links.py output differs from the stored file; rerun it"
-    assert "SPEC.md §11" in json.loads(stored)["provenance"]
+    assert "docs/model.md §13" in json.loads(stored)["provenance"]
 
 
 def test_default_links_follow_spec_rule():
-    """Mass, CoM at the segment midpoint, and the cylinder moments m r²/2, m(3r²+L²)/12, from SPEC §11."""
+    """Mass, CoM at the segment midpoint, and the cylinder moments m r²/2, m(3r²+L²)/12, from docs/model.md §13."""
     g = Geometry()
     links = default_links()
     lengths = [g.e, g.b, g.e, g.b * np.sin(g.gamma), L_TOOL]
     mids = [g.e / 2 * np.array([-np.sin(g.sigma), np.cos(g.sigma), 0]), [-g.b / 2, 0, 0], [-g.e / 2, 0, 0],
             [-g.b * np.sin(g.gamma) / 2, 0, 0], [0, 0, -L_TOOL / 2]]
     axes = [np.array([-np.sin(g.sigma), np.cos(g.sigma), 0]), [1, 0, 0], [1, 0, 0], [1, 0, 0], [0, 0, 1]]
-    for link, m, L, mid, u in zip(links, SPEC_MASSES, lengths, mids, axes):
+    for link, m, L, mid, u in zip(links, MODEL_MASSES, lengths, mids, axes):
         assert link.mass == m
         assert_close(link.com, mid, atol=EXACT, what=f"{link.name} CoM")
         u = np.asarray(u, float)

@@ -1,4 +1,4 @@
-"""Newton–Euler (SPEC §7) against closed forms derived by hand with Lagrange's equations.
+"""Newton–Euler (docs/model.md §8) against closed forms derived by hand with Lagrange's equations.
 
 The polar (R-R-P) manipulator of the notes' problem set, with DH rows
 (0, θ1, 0, π/2), (0, θ2, 0, π/2), (d3, 0, 0, 0) and a simple mass distribution:

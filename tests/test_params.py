@@ -23,7 +23,7 @@ from dvrk_model.psm import ACTUATION_TERMS, Actuation
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "params_example.toml"
-EXAMPLE_DESCRIPTION = ("dVRK Classic PSM without wrist: the package's defaults (SPEC §11 geometry and limits, "
+EXAMPLE_DESCRIPTION = ("dVRK Classic PSM without wrist: the package's defaults (docs/model.md §13 geometry and limits, "
                        "parameters identified from a real arm)")
 STANDARD_FORM = 4e-16        # relative: standard parameters → (m, c, I_C) → standard parameters
 PROVENANCE = {"recording": "dvrk-psm-recording/2026-12-01", "method": "OLS then SDP (cvxpy, clarabel)",

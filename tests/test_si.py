@@ -517,7 +517,7 @@ def test_cli_tool_length_sets_the_insertion_offset(tmp_path):
 # the check's rows for the Si arm
 # =============================================================================================
 def test_check_rows_pass_for_the_si_arm():
-    """Every row of ``python -m dvrk_model check --arm si`` (SPEC identities, Pinocchio with and without
+    """Every row of ``python -m dvrk_model check --arm si`` (the identities of docs/model.md, Pinocchio with and without
     mimic joints, yourdfpy, MuJoCo) on the default (dvrk-gc) set; few samples here, the CLI runs 100."""
     pytest.importorskip("yourdfpy")
     pytest.importorskip("mujoco")

@@ -110,7 +110,7 @@ def test_dh_table_equals_psm_dh_rows(bodies):
 
 
 def test_dh_table_is_exact_at_home():
-    """Symbolic home pose: the constraint angles of SPEC §4–§5 appear exactly (π/2, σ, γ); floats become
+    """Symbolic home pose: the constraint angles of docs/model.md §4–§5 appear exactly (π/2, σ, γ); floats become
     exact rationals."""
     s = S.make_symbols("dvrk")
     b, _e, sigma, gamma = s.geometry

@@ -1,10 +1,10 @@
-"""Linear parameters, the regressor and joint friction (SPEC §13) on the chain, the dVRK tree and random trees.
+"""Linear parameters, the regressor and joint friction (docs/model.md §10) on the chain, the dVRK tree and random trees.
 
 Independent computations used here:
 - the regressor's columns by Newton–Euler run with unit parameter vectors (``newton_euler.rnea`` with
   π = e_i: the dynamics are linear in π, so that is column i; the regressor itself never does this);
-- actuation terms written out here from SPEC §13 (Coulomb sign, viscous, offset, armature);
-- parallel-axis theorem and the pseudo-inertia of SPEC §13, written out here;
+- actuation terms written out here from docs/model.md §10 (Coulomb sign, viscous, offset, armature);
+- parallel-axis theorem and the pseudo-inertia of docs/model.md §10, written out here;
 - the numerical rank of the stacked regressor (SVD).
 """
 

@@ -1,4 +1,4 @@
-"""The hand-written Newton–Euler on the arm's tree, reduced with A (SPEC §8, §12): the reference evaluator."""
+"""The hand-written Newton–Euler on the arm's tree, reduced with A (docs/model.md §7–§9): the reference evaluator."""
 
 from __future__ import annotations
 

@@ -4,7 +4,7 @@ torque regressor on the arm's tree, reduced with A like the hand-written recursi
 The Pinocchio model is built here from the arm's description (one ``JointModelRZ``/``PZ`` per body
 of the tree, placed by the bodies' DH rows; each body's inertial moved from its DH frame to its
 joint frame), with every body as an independent joint — no mimic joints, so none of Pinocchio
-4.1's mimic bugs (SPEC §10) apply — and the couplings applied outside:
+4.1's mimic bugs (docs/model.md §14) apply — and the couplings applied outside:
 ``τ̄ = Aᵀ τ(A q̄ + c, A q̄̇, A q̄̈)``. The URDF export and its mimic reading are compared in
 :mod:`dvrk_model.check` (its Pinocchio rows). Needs ``pin`` (``pip install pin``); a missing
 package is said in one line. One Python call per state: a reference, not a fast path.
