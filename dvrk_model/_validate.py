@@ -108,6 +108,8 @@ def _to_float(name: str, value: Any, expected: str) -> np.ndarray:
     with masked entries (numpy would compute through the mask's hidden values)."""
     if value is None:
         raise ValueError(f"{name} must be a real array of shape {expected}; got None")
+    if isinstance(value, (bytes, bytearray, memoryview)):
+        raise ValueError(f"{name} must be a real array of shape {expected} (numbers, not bytes); got {brief(value)}")
     if isinstance(value, np.ma.MaskedArray):
         n_masked = int(np.ma.count_masked(value))
         if n_masked:
@@ -123,6 +125,9 @@ def _to_float(name: str, value: Any, expected: str) -> np.ndarray:
                          f"({one_line(str(exc))})") from None
     if raw.dtype.kind in "USO" and any(isinstance(x, (str, bytes)) for x in np.ravel(raw)[:1000]):
         raise ValueError(f"{name} must be a real array of shape {expected} (numbers, not text); got {brief(value)}")
+    if raw.dtype.kind in "mM":                  # numpy would read datetimes and durations as their integer counts
+        raise ValueError(f"{name} must be a real array of shape {expected} (numbers, not dates or durations); "
+                         f"got dtype {raw.dtype}")
     if _has_complex(raw):
         raise ValueError(f"{name} must be real; got a complex value ({brief(value)}): pass the real part "
                          "explicitly if that is what you mean")
@@ -147,6 +152,7 @@ def as_float_array(
     max_abs: float | None = None,
     batch_of: str | None = None,
     out_per_state: int = 0,
+    index_names: Sequence[str] | None = None,
 ) -> np.ndarray:
     """Return ``value`` as a float64 array of trailing shape ``shape``, or raise ``ValueError``.
 
@@ -164,6 +170,9 @@ def as_float_array(
     batch_of : the name of the batched call (e.g. ``"PSM.rnea"``): the array's own batch (its
         leading axes) is checked with :func:`check_batch` before it is converted or scanned, with a
         result of ``out_per_state`` float64 entries per state.
+    index_names : for a 1-d array, the user's name of each entry (``PSM.parameter_names``): a non-finite
+        or too large entry is named by it (``"parameters: yaw.coulomb must be finite; got inf"``), not by
+        its index.
     """
     shape = tuple(shape)
     expected = ("(..., " + ", ".join(map(str, shape)) + ")") if batch else _shape_str(shape)
@@ -181,16 +190,37 @@ def as_float_array(
     if batch_of is not None:                                          # before the finiteness check
         _check_own_batch(batch_of, name, arr.shape, len(shape), out_per_state)
     if arr.dtype != object:
+        named = index_names is not None and arr.ndim == 1 and len(index_names) == arr.size
         finite = np.isfinite(arr)
         if not finite.all():
             bad = np.argwhere(~finite)[0]
+            if named:
+                raise ValueError(f"{name}: {quote(index_names[int(bad[0])])} must be finite; got {arr[tuple(bad)]}"
+                                 + (" (a number beyond float64's range)" if _has_big(value, int(bad[0])) else ""))
             raise ValueError(
                 f"{name} must be finite; got {arr[tuple(bad)]} at index {tuple(int(i) for i in bad)}")
         if max_abs is not None and arr.size and np.abs(arr).max() > max_abs:
             bad = np.unravel_index(int(np.argmax(np.abs(arr))), arr.shape)
+            if named:
+                raise ValueError(f"{name}: {quote(index_names[int(bad[0])])} must have magnitude <= {max_abs:g}; "
+                                 f"got {arr[bad]:g}")
             raise ValueError(f"{name} must have entries of magnitude <= {max_abs:g}; got {arr[bad]:g} "
                              f"at index {tuple(int(i) for i in bad)}")
     return arr
+
+
+def _has_big(value: Any, k: int) -> bool:
+    """True if entry ``k`` of the sequence ``value`` is a finite number (a Decimal, a Fraction) that became ±inf."""
+    try:
+        x = value[k]
+    except Exception:  # noqa: BLE001 - any container that cannot be indexed: no extra detail
+        return False
+    if isinstance(x, (float, np.floating)):
+        return False
+    try:
+        return bool(getattr(x, "is_finite", lambda: True)())
+    except Exception:  # noqa: BLE001
+        return False
 
 
 def as_finite_scalar(name: str, value: Any, *, max_abs: float | None = None) -> float:
@@ -205,8 +235,8 @@ def as_finite_scalar(name: str, value: Any, *, max_abs: float | None = None) -> 
         value = value.reshape(()).item() if value.dtype != object else value.reshape(())[()]
     if isinstance(value, (complex, np.complexfloating)):
         raise ValueError(f"{name} must be a real number; got the complex number {value!r}")  # noqa: TRY004
-    if isinstance(value, (str, bytes)) or value is None:
-        raise ValueError(f"{name} must be a real number; got {brief(value)}")   # "0.4" is text, not a length
+    if isinstance(value, (str, bytes, bool, np.bool_, np.datetime64, np.timedelta64)) or value is None:
+        raise ValueError(f"{name} must be a real number; got {brief(value)}")   # "0.4" is text, True is not 1 m
     try:
         with np.errstate(all="ignore"):
             x = float(value)
@@ -285,9 +315,11 @@ def _check_own_batch(what: str, name: str, shape: tuple[int, ...], core_ndim: in
         check_batch(what, lead, out_per_state, name)
 
 
-def batched_states(what: str, m: int, out_per_state: int = 0, **arrays: Any) -> dict[str, np.ndarray]:
+def batched_states(what: str, m: int, out_per_state: int = 0, *, optional: bool = False,
+                   **arrays: Any) -> dict[str, Any]:
     """The one validation path of a batched call: each keyword array as a finite float64 array of shape
-    ``(..., m)`` (:func:`as_float_array`; ``None`` passes through for every array but the first), their
+    ``(..., m)`` (:func:`as_float_array`; with ``optional``, ``None`` passes through for every array but
+    the first — the rates of ``dvrk.joints_from_dvrk`` —, else it is refused by name), their
     batch shapes broadcast (:func:`batch_shape`), and the broadcast batch checked with
     :func:`check_batch` (``out_per_state`` result entries per state) — each array's own batch before it is
     converted, the broadcast one before anything is computed.
@@ -300,7 +332,7 @@ def batched_states(what: str, m: int, out_per_state: int = 0, **arrays: Any) -> 
     ValueError: f: the batch of q, shape (1000000000,): states = 1000000000 exceeds the limit of 10000000 (states in one batched call, after broadcasting the arguments' batch shapes); set the environment variable DVRK_MODEL_MAX_BATCH_STATES to raise it
     """
     first = next(iter(arrays), None)
-    out = {k: None if (v is None and k != first) else
+    out = {k: None if (optional and v is None and k != first) else
            as_float_array(k, v, (m,), batch=True, batch_of=what, out_per_state=out_per_state)
            for k, v in arrays.items()}
     given = {k: (v, 1) for k, v in out.items() if v is not None}

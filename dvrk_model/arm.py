@@ -44,6 +44,10 @@ from ._validate import SCALE_MAX, as_finite_scalar, as_float_array, as_scale
 __all__ = ["Arm", "Body", "Geometry", "JointLimits", "Instrument", "ParameterSet", "ControllerMap",
            "load_arm", "parse_arm", "evaluate", "ARM_NAMES", "coupling_matrix", "offsets"]
 
+#: m: the longest instrument length accepted (20× a dVRK instrument): beyond it the insertion offset and the
+#: joint limits it shifts are not a tool's any more (``tool_length=1e300`` gave limits of 1e300 m)
+TOOL_LENGTH_MAX = 10.0
+
 #: The arms shipped as package data (``dvrk_model/data/arms/NAME.toml``).
 ARM_NAMES = ("classic", "notes")
 _ARMS_DIR = ("data", "arms")
@@ -486,11 +490,14 @@ class Arm:
         return ins
 
     def tool_length(self, tool: str | None = None, *, tool_length: float | None = None) -> float:
-        """``tool_length`` if given (finite, > 0 m), else the length of the instrument ``tool``."""
+        """``tool_length`` if given (finite, in ``(0, TOOL_LENGTH_MAX]`` m), else the length of the instrument ``tool``."""
         if tool_length is not None:
             length = as_finite_scalar("tool_length", tool_length)
             if length <= 0:
                 raise ValueError(f"tool_length must be > 0 m; got {length}")
+            if length > TOOL_LENGTH_MAX:
+                raise ValueError(f"tool_length must be at most {TOOL_LENGTH_MAX:g} m (a dVRK instrument is 0.4-0.5 m "
+                                 f"long); got {length:g}")
             return length
         return self.instrument(tool).tool_length
 

@@ -205,7 +205,7 @@ def _vectors(what: str, m: int, out: int = 0, **arrays: Any) -> dict[str, np.nda
     """Validate (..., m) arrays (None passes through, except for the first: the positions or efforts
     themselves); their batch shapes must broadcast and the batch be within the batch limits
     (:func:`~dvrk_model._validate.batched_states`, checked before anything is allocated)."""
-    return batched_states(f"dvrk.{what}", m, out or m, **arrays)
+    return batched_states(f"dvrk.{what}", m, out or m, optional=True, **arrays)
 
 
 # ---- joints and efforts ----------------------------------------------------------------------

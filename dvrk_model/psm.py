@@ -36,7 +36,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ._validate import SCALE_MAX, as_float_array, batched_states, finite_result
-from .actuation import ACTUATION_TERMS, Actuation, actuation_regressor
+from .actuation import ACTUATION_TERMS, TERMS, Actuation, actuation_regressor
 from .arm import Arm, ArmGeometry, Body, Geometry, JointLimits, _number, coupling_matrix, evaluate, load_arm, offsets
 from .dh import Chain, DHRow, Tree, frame_jacobian
 from .dynamics import TreeModel
@@ -343,11 +343,13 @@ class PSM:
     def with_parameters(self, parameters: Any) -> "PSM":
         """The same arm with other :attr:`parameters` (p,); ValueError unless every body is physically
         consistent (pseudo-inertia positive definite) and coulomb, viscous, armature ≥ 0."""
-        p = as_float_array("parameters", parameters, (len(self.parameter_names),))
-        if p.size and np.abs(p).max() > SCALE_MAX:        # named by the user's parameter name
-            k = int(np.argmax(np.abs(p)))
-            raise ValueError(f"parameters: {self.parameter_names[k]} must have magnitude <= {SCALE_MAX:g}; got {p[k]:g}")
+        names = self.parameter_names
+        p = as_float_array("parameters", parameters, (len(names),), max_abs=SCALE_MAX, index_names=names)
         nb = N_BODY_PARAMETERS * self.n
+        nonnegative = {t.name for t in TERMS if t.nonnegative}
+        for k in range(nb, len(names)):                     # negative friction, named as the user names it
+            if names[k].rsplit(".", 1)[1] in nonnegative and p[k] < 0:
+                raise ValueError(f"parameters: {names[k]} must be >= 0; got {float(p[k])!r}")
         pi = p[:nb].reshape(self.n, N_BODY_PARAMETERS)
         bad = [b.name for b, ok in zip(self.bodies, np.atleast_1d(is_physical(pi))) if not ok]
         if bad:
@@ -461,7 +463,7 @@ class PSM:
 
         Every body of the tree, no armature, no friction (see :meth:`actuator_forces`).
         """
-        if self._single_state is not None:            # one state on the compiled extension: ~0.3 µs
+        if self._single_state is not None and _plain(qbar, qbar_d, qbar_dd):         # one state on the compiled extension: ~0.3 µs
             out = self._single_state.rnea(qbar, qbar_d, qbar_dd)
             if out is not None:
                 return out
@@ -470,7 +472,7 @@ class PSM:
 
     def gravity(self, qbar: Any) -> np.ndarray:
         """Reduced gravity term ``ḡ = Aᵀ g(A q̄ + c)`` (..., m)."""
-        if self._single_state is not None:
+        if self._single_state is not None and _plain(qbar):
             out = self._single_state.gravity(qbar)
             if out is not None:
                 return out
@@ -479,7 +481,7 @@ class PSM:
 
     def velocity_term(self, qbar: Any, qbar_d: Any) -> np.ndarray:
         """Reduced velocity term ``C̄ q̄̇ = Aᵀ C(q, A q̄̇) A q̄̇`` (..., m)."""
-        if self._single_state is not None:
+        if self._single_state is not None and _plain(qbar, qbar_d):
             out = self._single_state.velocity_term(qbar, qbar_d)
             if out is not None:
                 return out
@@ -488,7 +490,7 @@ class PSM:
 
     def mass_matrix(self, qbar: Any) -> np.ndarray:
         """Reduced rigid-body inertia ``B̄ = Aᵀ B(q) A`` (..., m, m) (without armature)."""
-        if self._single_state is not None:
+        if self._single_state is not None and _plain(qbar):
             out = self._single_state.mass_matrix(qbar)
             if out is not None:
                 return out
@@ -497,7 +499,7 @@ class PSM:
 
     def coriolis(self, qbar: Any, qbar_d: Any) -> np.ndarray:
         """Reduced Christoffel matrix ``C̄ = Aᵀ C(q, A q̄̇) A`` (..., m, m)."""
-        if self._single_state is not None:
+        if self._single_state is not None and _plain(qbar, qbar_d):
             out = self._single_state.coriolis(qbar, qbar_d)
             if out is not None:
                 return out
@@ -512,7 +514,7 @@ class PSM:
         actuated joint j and actuation term t ``e_j basis_t(q̄̇_j, q̄̈_j)`` (:mod:`dvrk_model.actuation`).
         Independent of the parameters.
         """
-        if self._single_state is not None:            # the compiled kernel: rigid and actuation columns at once
+        if self._single_state is not None and _plain(qbar, qbar_d, qbar_dd):         # the compiled kernel: rigid and actuation columns at once
             out = self._single_state.regressor(qbar, qbar_d, qbar_dd)
             if out is not None:
                 return out
@@ -537,7 +539,7 @@ class PSM:
         this model's actuation coefficients; it exists only when the actuation terms are the ones it knows).
         """
         extra = bool(self.actuation.extra)   # extra friction terms (Actuation.extra): not in the generated kernels
-        if self._single_state is not None and not extra:
+        if self._single_state is not None and not extra and _plain(qbar, qbar_d, qbar_dd):
             out = self._single_state.actuator_forces(qbar, qbar_d, qbar_dd)
             if out is not None:
                 return out
@@ -556,7 +558,7 @@ class PSM:
         extension: its LDLᵀ kernel with the same packed coefficients).
         """
         extra = bool(self.actuation.extra)
-        if self._single_state is not None and not extra:
+        if self._single_state is not None and not extra and _plain(qbar, qbar_d, tau):
             out = self._single_state.forward_dynamics(qbar, qbar_d, tau)
             if out is not None:
                 return out
@@ -613,6 +615,15 @@ class PSM:
 VELOCITY_SCALES = {"rad": 0.02, "m": 0.002}
 #: ... for the Classic PSM's yaw, pitch, insertion (rad/s, rad/s, m/s).
 VELOCITY_SCALE = (0.02, 0.02, 0.002)
+
+
+_MASKED = np.ma.MaskedArray
+
+
+def _plain(a: Any, b: Any = None, c: Any = None) -> bool:
+    """True unless a state is a masked array: the compiled single-state kernels read an array's data and
+    would compute through its mask; masked arrays take the validated path (which refuses masked entries)."""
+    return not (isinstance(a, _MASKED) or isinstance(b, _MASKED) or isinstance(c, _MASKED))
 
 
 def smooth_velocity_scale(velocity_scale: Any = None, units: Sequence[str] = ("rad", "rad", "m")) -> np.ndarray:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import datetime
 import importlib
 import io
 import json
@@ -25,6 +26,7 @@ import textwrap
 import threading
 import time
 import warnings
+from decimal import Decimal
 from pathlib import Path
 
 import numpy as np
@@ -1054,6 +1056,107 @@ def test_many_random_argument_vectors_exit_0_or_2_in_one_line(module, monkeypatc
     _fuzz_argument_vectors(module, monkeypatch, tmp_path, SLOW_FUZZ_EXAMPLES)
 
 
+# ---- --arm, --params, --tool, --tool-length: parsed AND turned into an arm (issue 23) ------------------------
+#: words of the shared model arguments: shipped arms, a bad arm file, instruments of both generations, parameter sets
+_ARM_VALUES = st.sampled_from(["classic", "notes", "si", "si_cad", "no-such-arm", "bad_arm.toml",
+                               "LARGE_NEEDLE_DRIVER_400006", "LARGE_NEEDLE_DRIVER_420006", "NEEDLE_DRIVER_420117",
+                               "NO_SUCH_TOOL", "0.4162", "0.467", "1e300", "5e-324", "cad", "dvrk-gc", "identified",
+                               "representative", "bad_params.toml"])
+_ARM_FLAGS = st.sampled_from(["--arm", "--tool", "--tool-length", "--params"])
+_ARM_WORDS = st.one_of(_ARM_FLAGS, _ARM_VALUES)
+#: mostly well-formed model arguments (flag, value), so that most vectors reach arm_from_args
+_ARM_PAIRS = st.lists(st.tuples(_ARM_FLAGS, st.one_of(_ARM_VALUES, _ARM_VALUES, _ARM_VALUES, _WORDS)), max_size=4).map(
+    lambda pairs: [w for pair in pairs for w in pair])
+_ARM_FILES = {"bad_arm.toml": 'name = "x"\n[[bodies]]\nname = "a\\nb"\n',
+              "bad_params.toml": '[links.yaw_link]\nmass = 1e300\n"bad\\nkey" = 1\n'}
+ARM_MODULES = [m for m in CLI_MODULES if m not in ("dvrk_model.codegen", "dvrk_model.robots", "dvrk_model.symbolic")]
+
+
+def _fuzz_arm_arguments(module, monkeypatch, tmp_path, examples: int) -> None:
+    from dvrk_model._cli import arm_from_args
+
+    monkeypatch.chdir(tmp_path)
+    for name, text in _ARM_FILES.items():
+        (tmp_path / name).write_text(text)
+    before = sorted(p.name for p in tmp_path.iterdir())
+    options = st.sampled_from(_vocabulary(module, monkeypatch))
+    start = VALID_ARGV[module]
+
+    @settings(max_examples=examples, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture],
+              database=None)
+    @given(argv=st.one_of(_ARM_PAIRS, _ARM_PAIRS, _ARM_PAIRS, st.lists(st.one_of(_ARM_WORDS, options, _WORDS), max_size=6)))
+    def check(argv):
+        with _parse_only(monkeypatch):
+            (kind, value), out, err = _parse(module, [*start, *argv])
+        assert "Traceback" not in err and "Traceback" not in out
+        if kind == "exit":
+            assert value in (0, 2), (argv, value, err)
+            if value == 2:
+                assert len(err.strip().splitlines()) == 1, (argv, err)
+            return
+        if not hasattr(value, "arm"):          # a subcommand without the model arguments
+            return
+        err_io = io.StringIO()
+        with contextlib.redirect_stderr(err_io), contextlib.redirect_stdout(io.StringIO()):
+            code = run_main(lambda _argv: (arm_from_args(value), EXIT_OK)[1], [], prog=module)
+        err = err_io.getvalue()
+        assert code in (EXIT_OK, EXIT_BAD_INPUT) and "Traceback" not in err, (argv, code, err)
+        if code == EXIT_BAD_INPUT:
+            assert len(err.strip().splitlines()) == 1, (argv, err)
+
+    check()
+    assert sorted(p.name for p in tmp_path.iterdir()) == before, "parsing and building the arm wrote a file"
+
+
+@pytest.mark.parametrize("module", ARM_MODULES)
+def test_arm_arguments_give_an_arm_or_one_line(module, monkeypatch, tmp_path):
+    """Every command with ``--arm``: random model arguments (shipped and bad arms, instruments of the other
+    generation, bad lengths, parameter sets, a parameter file with a 1e300 mass and a key with a newline) are
+    parsed and turned into the arm (``arm_from_args``, what the command does next): an arm, or exit 2 in one line."""
+    _fuzz_arm_arguments(module, monkeypatch, tmp_path, FUZZ_EXAMPLES)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("module", ARM_MODULES)
+def test_many_arm_arguments_give_an_arm_or_one_line(module, monkeypatch, tmp_path):
+    _fuzz_arm_arguments(module, monkeypatch, tmp_path, SLOW_FUZZ_EXAMPLES)
+
+
+def _fuzz_dispatcher(monkeypatch, tmp_path, examples: int) -> None:
+    from dvrk_model.__main__ import COMMANDS
+
+    monkeypatch.chdir(tmp_path)
+    words = st.sampled_from(sorted(set(_vocabulary("dvrk_model.check", monkeypatch))
+                                   | set(_vocabulary("dvrk_model.identify", monkeypatch))))
+    commands = st.sampled_from([*COMMANDS, "nope", "-h", "--help", "", "check\nx"])
+
+    @settings(max_examples=examples, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture],
+              database=None)
+    @given(command=commands, argv=st.lists(st.one_of(words, _ARM_WORDS, _WORDS), max_size=6))
+    def check(command, argv):
+        with _parse_only(monkeypatch):
+            (kind, value), out, err = _parse("dvrk_model.__main__", [command, *argv])
+        assert "Traceback" not in err and "Traceback" not in out
+        if kind == "exit":
+            assert value in (0, 2), (command, argv, value, err)
+            if value == 2:
+                assert len(err.strip().splitlines()) == 1, (command, argv, err)
+
+    check()
+    assert list(tmp_path.iterdir()) == [], "dispatching wrote a file"
+
+
+def test_the_dispatcher_on_random_argument_vectors(monkeypatch, tmp_path):
+    """``python -m dvrk_model <command> …`` (every command, ``arms`` included, and unknown ones): exit 0 or 2 in one
+    line, or the command's own parser reached."""
+    _fuzz_dispatcher(monkeypatch, tmp_path, 2 * FUZZ_EXAMPLES)
+
+
+@pytest.mark.slow
+def test_many_random_argument_vectors_of_the_dispatcher(monkeypatch, tmp_path):
+    _fuzz_dispatcher(monkeypatch, tmp_path, SLOW_FUZZ_EXAMPLES)
+
+
 # ==== integration: the call sites the lead adds in the other modules (remove each mark once it passes) ====
 _WIRING = "issue 13 call site not yet added in the command (see the report); remove this mark once it passes"
 
@@ -1453,11 +1556,55 @@ def test_recordings_come_from_the_environment_variable(tmp_path, monkeypatch):
     (lambda: dvrk.joints_from_dvrk(["0.1", "0", "0"]), "(numbers, not text)"),
     (lambda: PSM().rnea(np.ma.masked_invalid([np.nan, 0, 0]), [0, 0, 0], [0, 0, 0]), "qbar has 1 masked entry"),
     (lambda: PSM().with_parameters(PSM().parameters * 1e300), "parameters: pitch_end.m must have magnitude"),
+    # the rest of the issue's library cases, each as the user wrote it
+    (lambda: PSM().with_parameters(_with(PSM().parameters, "yaw.coulomb", 1e300)),
+     "parameters: yaw.coulomb must have magnitude <= 1e+100; got 1e+300"),
+    (lambda: PSM().with_parameters(_with(PSM().parameters, "yaw.coulomb", -1.0)), "parameters: yaw.coulomb must be >= 0"),
+    (lambda: PSM().with_parameters([Decimal(repr(float(x))) for x in PSM().parameters[:-1]] + [Decimal("1e400")]),
+     "parameters: insertion.armature must be finite; got inf (a number beyond float64's range)"),
+    (lambda: PSM().with_parameters([Decimal("sNaN")] * 92), "parameters must be a real array of shape (92,)"),
+    (lambda: dvrk.joints_from_dvrk([datetime.datetime(2024, 1, 1)] * 3), "q must be a real array of shape (..., 3)"),
+    (lambda: dvrk.joints_from_dvrk(np.array(["2024-01-01"] * 3, dtype="datetime64[s]")),
+     "q must be a real array of shape (..., 3) (numbers, not dates or durations); got dtype datetime64[s]"),
+    (lambda: dvrk.joints_from_dvrk(np.arange(3).astype("timedelta64[s]")), "(numbers, not dates or durations)"),
+    (lambda: dvrk.joints_from_dvrk([0, 0, 0], tool_length=datetime.date(2024, 1, 1)), "tool_length must be a real number"),
+    (lambda: dvrk.joints_from_dvrk([0, 0, 0], tool_length=True), "tool_length must be a real number; got True"),
+    (lambda: PSM(tool_length="0.4"), "tool_length must be a real number; got '0.4'"),
+    (lambda: dvrk.joints_from_dvrk([0, 0, 0], tool_length=1e300), "tool_length must be at most 10 m"),
+    (lambda: PSM().rnea([0, 0, 0], [1j, 0, 0], [0, 0, 0]), "qbar_d must be real; got a complex value"),
+    (lambda: PSM().rnea(np.zeros(3), np.array([0, 0, 1 + 0j]), np.zeros(3)), "qbar_d must be real; got a complex value"),
+    (lambda: PSM().forward_dynamics([0, 0, 0], [0, 0, 0], [0, 2j, 0]), "tau must be real; got a complex value"),
+    (lambda: dvrk.joints_from_dvrk([0, 0, 0], [1j, 0, 0]), "qd must be real; got a complex value"),
+    (lambda: PSM().rnea([0, 0, 0], np.ma.masked_invalid([np.nan, 0, 0]), [0, 0, 0]), "qbar_d has 1 masked entry"),
+    (lambda: PSM().rnea(np.ma.masked_invalid([[np.nan, 0, 0], [0.1, 0, 0]]), [0, 0, 0], [0, 0, 0]),
+     "qbar has 1 masked entry"),
+    # a masked entry hiding a finite number: the compiled one-state kernel would compute through the mask
+    (lambda: PSM().rnea(np.ma.masked_array([0.3, 0, 0], mask=[1, 0, 0]), [0, 0, 0], [0, 0, 0]), "qbar has 1 masked entry"),
+    (lambda: PSM().gravity(np.ma.masked_array([0.3, 0, 0], mask=[1, 0, 0])), "qbar has 1 masked entry"),
+    (lambda: PSM().forward_dynamics([0, 0, 0], [0, 0, 0], np.ma.masked_array([1.0, 0, 0], mask=[1, 0, 0])),
+     "tau has 1 masked entry"),
+    (lambda: dvrk.joints_from_dvrk(np.ma.masked_array([0.3, 0, 0], mask=[1, 0, 0])), "q has 1 masked entry"),
+    (lambda: PSM().rnea([0, 0, 0], [0, 0, 0], None), "qbar_dd must be a real array of shape (..., 3); got None"),
+    (lambda: PSM().gravity(memoryview(b"abc")), "qbar must be a real array of shape (..., 3) (numbers, not bytes)"),
 ])
 def test_library_inputs_get_a_named_value_error(call, message):
     with pytest.raises(ValueError) as info:
         call()
     assert message in str(info.value) and "\n" not in str(info.value), str(info.value)
+
+
+def _with(p, name, value):
+    p = p.copy()
+    p[PSM().parameter_names.index(name)] = value
+    return p
+
+
+def test_decimal_parameters_are_their_values():
+    """Issue 23: ``with_parameters([Decimal(...)…])`` raised ``decimal.InvalidOperation``; each Decimal written from a
+    float's repr is that float exactly."""
+    arm = PSM()
+    same = arm.with_parameters([Decimal(repr(float(x))) for x in arm.parameters])
+    assert np.array_equal(same.parameters, arm.parameters)
 
 
 def test_a_masked_array_without_masked_entries_is_its_data():

@@ -144,7 +144,7 @@ def test_pseudo_inertia_decides_physical_consistency():
         arm.with_parameters(bad)
     bad = arm.parameters.copy()
     bad[-12] = -0.1
-    with pytest.raises(ValueError, match=r"Actuation.coulomb\[0\] \(yaw\) must be >= 0"):
+    with pytest.raises(ValueError, match=r"parameters: yaw.coulomb must be >= 0; got -0.1"):   # the user's name
         arm.with_parameters(bad)
     with pytest.raises(ValueError, match=r"parameters must have shape \(92,\); got shape \(3,\)"):
         arm.with_parameters([1, 2, 3])
