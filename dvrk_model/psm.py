@@ -1,6 +1,6 @@
 """The da Vinci Patient Side Manipulator without its wrist: a tree of bodies driven by three joints.
 
-Source: SPEC.md §2–§6, §8, §11–§13 (the class notes' "Kinematics of da Vinci's
+Source: docs/model.md §2–§10, §13 (the class notes' "Kinematics of da Vinci's
 links" and "Relation with the reduced links formulation", and the real arm's tree).
 
 Coordinates
@@ -9,14 +9,14 @@ Coordinates
                         pitch [rad], insertion past the RCM [m] (:data:`~dvrk_model.model.ACTUATED`);
 ``q = A q̄ + c``          the n joint variables of the bodies (the arm's description,
                         :mod:`dvrk_model.arm` and ``dvrk_model/data/arms/*.toml``; for the Classic
-                        the first five are SPEC §3's ``(θ1, θ2, θ3, θ4, d5)``).
+                        the first five are docs/model.md §3's ``(θ1, θ2, θ3, θ4, d5)``).
 
 Frame 0 has its origin at the remote centre of motion (RCM) and ``z_0`` along the yaw
 axis; frame 5 (of body ``insertion``) is the tool tip, with ``z_5`` along the tool shaft.
 At home (q̄ = 0) the tool axis is ``−x_0`` and the tip is at the RCM. Units: m, rad, kg,
 N, N·m. The dVRK's own joint values and base frame: :mod:`dvrk_model.dvrk`.
 
-Dynamics (SPEC §8, §12, §13) are those of every body of the tree reduced by virtual
+Dynamics (docs/model.md §7–§10) are those of every body of the tree reduced by virtual
 work: ``τ̄ = Aᵀ τ(A q̄ + c, A q̄̇, A q̄̈)``, ``B̄ = Aᵀ B A``, ``C̄ = Aᵀ C A``, ``ḡ = Aᵀ g``
 (:meth:`PSM.rnea` and friends: rigid body only). What the motors supply adds each
 actuated joint's rotor inertia and friction (:class:`Actuation`, :mod:`dvrk_model.actuation`),
@@ -35,8 +35,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ._validate import SCALE_MAX, as_float_array, batch_shape, finite_result
-from .actuation import ACTUATION_TERMS, Actuation, actuation_regressor
+from ._validate import SCALE_MAX, as_float_array, batched_states, finite_result
+from .actuation import ACTUATION_TERMS, TERMS, Actuation, actuation_regressor
 from .arm import Arm, ArmGeometry, Body, Geometry, JointLimits, _number, coupling_matrix, evaluate, load_arm, offsets
 from .dh import Chain, DHRow, Tree, frame_jacobian
 from .dynamics import TreeModel
@@ -64,7 +64,7 @@ def _polar_chain(arm: Arm, geometry: Any = None) -> Chain:
     return Chain(rows)
 
 
-# Polar (R R P) equivalent seen from the RCM, in home coordinates (SPEC §6): q = q̄.
+# Polar (R R P) equivalent seen from the RCM, in home coordinates (docs/model.md §6): q = q̄.
 POLAR_CHAIN = _polar_chain(_CLASSIC)
 
 
@@ -74,7 +74,7 @@ class PSM:
 
     Parameters
     ----------
-    geometry : :class:`Geometry` (default: the arm's; for the Classic SPEC §11, σ = 0), or for an
+    geometry : :class:`Geometry` (default: the arm's; for the Classic docs/model.md §13, σ = 0), or for an
         arm with other geometry names a mapping of them.
     links : one :class:`~dvrk_model.links.LinkInertial` per body, each in its DH frame, or the name
         of a parameter set of the arm (same as ``parameters=``).
@@ -87,7 +87,7 @@ class PSM:
         :class:`~dvrk_model.model.Body` (a custom tree on the arm's actuated joints; it must hold the
         arm's tool body).
     parameters : the name of one of the arm's parameter sets (Classic: ``"identified"``, the default,
-        identified on a real arm with friction and rotor inertia; ``"representative"``, SPEC §11's
+        identified on a real arm with friction and rotor inertia; ``"representative"``, docs/model.md §13's
         cylinders) or the path of a parameter-set file (:func:`~dvrk_model.links.load_parameter_set`).
     actuation : :class:`Actuation`, friction and rotor inertia per actuated joint (default: the
         parameter set's, else none).
@@ -317,7 +317,7 @@ class PSM:
 
     @property
     def A(self) -> np.ndarray:
-        """Constant n × m matrix of ``q = A q̄ + c`` (SPEC §5, §12); also ``q̇ = A q̄̇``."""
+        """Constant n × m matrix of ``q = A q̄ + c`` (docs/model.md §5, §7); also ``q̇ = A q̄̇``."""
         return self._A
 
     @property
@@ -327,7 +327,7 @@ class PSM:
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
-        """Names of :attr:`parameters` (p,): ``body.m, body.mx, …, body.Izz`` per body (SPEC §13, about
+        """Names of :attr:`parameters` (p,): ``body.m, body.mx, …, body.Izz`` per body (docs/model.md §10, about
         the body frame's origin), then ``joint.term`` per actuated joint and actuation term."""
         return (tuple(f"{b.name}.{k}" for b in self.bodies for k in BODY_PARAMETER_NAMES)
                 + tuple(f"{j}.{t}" for j in self.arm.joint_names for t in ACTUATION_TERMS))
@@ -343,11 +343,13 @@ class PSM:
     def with_parameters(self, parameters: Any) -> "PSM":
         """The same arm with other :attr:`parameters` (p,); ValueError unless every body is physically
         consistent (pseudo-inertia positive definite) and coulomb, viscous, armature ≥ 0."""
-        p = as_float_array("parameters", parameters, (len(self.parameter_names),))
-        if p.size and np.abs(p).max() > SCALE_MAX:        # named by the user's parameter name
-            k = int(np.argmax(np.abs(p)))
-            raise ValueError(f"parameters: {self.parameter_names[k]} must have magnitude <= {SCALE_MAX:g}; got {p[k]:g}")
+        names = self.parameter_names
+        p = as_float_array("parameters", parameters, (len(names),), max_abs=SCALE_MAX, index_names=names)
         nb = N_BODY_PARAMETERS * self.n
+        nonnegative = {t.name for t in TERMS if t.nonnegative}
+        for k in range(nb, len(names)):                     # negative friction, named as the user names it
+            if names[k].rsplit(".", 1)[1] in nonnegative and p[k] < 0:
+                raise ValueError(f"parameters: {names[k]} must be >= 0; got {float(p[k])!r}")
         pi = p[:nb].reshape(self.n, N_BODY_PARAMETERS)
         bad = [b.name for b, ok in zip(self.bodies, np.atleast_1d(is_physical(pi))) if not ok]
         if bad:
@@ -360,45 +362,56 @@ class PSM:
         return self._replace(links=links, actuation=act)
 
     # ---- kinematics -------------------------------------------------------------------------
-    def _qbar(self, qbar: Any, name: str = "qbar") -> np.ndarray:
-        return as_float_array(name, qbar, (self._m,), batch=True)
+    def _qbar(self, qbar: Any, name: str = "qbar", what: str = "PSM", out: int = 0) -> np.ndarray:
+        """``qbar`` validated as (..., m) by the one batched path (:func:`~dvrk_model._validate.batched_states`):
+        its batch is checked against the batch limits before it is converted, with ``out`` result entries
+        per state (default: the frames of every body, what the kinematics allocate)."""
+        return batched_states(what, self._m, out or 16 * (self.n + 1), **{name: qbar})[name]
 
     def _tool_index(self) -> int:
         if self._tool is None:
             raise ValueError(f"this tree has no body {self.arm.tool_body!r} (the arm's tool body): no tool frame")
         return self._tool
 
+    def _joint_map(self, q: np.ndarray) -> np.ndarray:
+        return q @ self._A.T + self._c
+
+    def _body_frames(self, q: np.ndarray) -> np.ndarray:
+        return self.tree_model.tree.frames(self._joint_map(q))
+
     def joint_map(self, qbar: Any) -> np.ndarray:
         """The n joint variables ``q = A q̄ + c`` (..., n): θ [rad] or d [m] of each body."""
-        return self._qbar(qbar) @ self._A.T + self._c
+        return self._joint_map(self._qbar(qbar, what="PSM.joint_map", out=self.n))
 
     def dh_rows(self, qbar: Any) -> np.ndarray:
         """DH table (..., n, 4) of ``(d, θ, a, α)`` of every body at q̄ (constraints and offsets applied)."""
-        return self.tree_model.tree.table(self.joint_map(qbar))
+        return self.tree_model.tree.table(self._joint_map(self._qbar(qbar, what="PSM.dh_rows", out=4 * self.n)))
 
     def body_frames(self, qbar: Any) -> np.ndarray:
         """Frames of frame 0 and every body (..., n + 1, 4, 4), in frame 0 (origin at the RCM)."""
-        return self.tree_model.tree.frames(self.joint_map(qbar))
+        return self._body_frames(self._qbar(qbar, what="PSM.body_frames"))
 
     def frames(self, qbar: Any) -> np.ndarray:
         """Frame 0 and the frames of the bodies from the base to the tool body (..., k + 1, 4, 4), in
         frame 0; for the Classic the notes' DH frames ``T_0^i``, i = 0…5."""
         self._tool_index()
-        return self.body_frames(qbar)[..., (0,) + tuple(k + 1 for k in self._path), :, :]
+        q = self._qbar(qbar, what="PSM.frames")
+        return self._body_frames(q)[..., (0,) + tuple(k + 1 for k in self._path), :, :]
 
     def fk(self, qbar: Any) -> np.ndarray:
         """Tool frame (..., 4, 4) (the frame of the arm's tool body; the Classic's ``T_0^5``): tip
         position [m] and shaft axis ``z``, in frame 0."""
-        return self.body_frames(qbar)[..., self._tool_index() + 1, :, :]
+        k = self._tool_index()
+        return self._body_frames(self._qbar(qbar, what="PSM.fk"))[..., k + 1, :, :]
 
     def polar_fk(self, qbar: Any) -> np.ndarray:
-        """Tool frame of the polar R-R-P equivalent (SPEC §6) (..., 4, 4); equals :meth:`fk`. Only for an
+        """Tool frame of the polar R-R-P equivalent (docs/model.md §6) (..., 4, 4); equals :meth:`fk`. Only for an
         arm that declares one (``[polar]``)."""
         if self.arm.polar is None:
             raise ValueError(f"the arm {self.arm.name!r} declares no polar equivalent")
         chain = POLAR_CHAIN if self.arm.polar == _CLASSIC.polar and self.arm.env() == _CLASSIC.env() else \
             _polar_chain(self.arm, self.geometry)
-        return chain.fk(self._qbar(qbar))
+        return chain.fk(self._qbar(qbar, what="PSM.polar_fk", out=16 * 4))
 
     def jacobian(self, qbar: Any) -> np.ndarray:
         """Geometric Jacobian (..., 6, m) of the tool frame w.r.t. q̄: ``J_path(q) A_path`` along the
@@ -408,7 +421,7 @@ class PSM:
         """
         path = self._path
         joints = "".join(self.bodies[k].joint for k in path)
-        Jf = frame_jacobian(self.frames(qbar), joints, len(path))
+        Jf = frame_jacobian(self.frames(self._qbar(qbar, what="PSM.jacobian")), joints, len(path))
         return Jf @ self._A[list(path)]
 
     def rcm(self, qbar: Any) -> np.ndarray:
@@ -417,7 +430,7 @@ class PSM:
         that declares one (``[rcm]``)."""
         if self._rcm_body is None:
             raise ValueError(f"the arm {self.arm.name!r} declares no remote centre of motion on these bodies")
-        T = self.body_frames(qbar)[..., self._rcm_body + 1, :, :]
+        T = self._body_frames(self._qbar(qbar, what="PSM.rcm"))[..., self._rcm_body + 1, :, :]
         return T[..., :3, 3] + self.arm.rcm_distance(self.geometry) * T[..., :3, 2]
 
     def within_limits(self, qbar: Any) -> np.ndarray | bool:
@@ -425,17 +438,16 @@ class PSM:
 
         Kinematics and dynamics stay defined outside the limits; only this says so.
         """
-        q = self._qbar(qbar)
+        q = self._qbar(qbar, what="PSM.within_limits", out=self._m)
         ok = np.all((q >= self.limits.lower) & (q <= self.limits.upper), axis=-1)
         return bool(ok) if ok.ndim == 0 else ok
 
-    # ---- reduced dynamics (SPEC §8, §12, §13) -------------------------------------------------
-    def _states(self, **arrays: Any) -> dict[str, np.ndarray]:
-        """Validate q̄-space arrays (..., m); their batch shapes must broadcast (ValueError names them)."""
-        out = {k: self._qbar(v, k) for k, v in arrays.items()}
-        if len(out) > 1:
-            batch_shape(**{k: (v, 1) for k, v in out.items()})
-        return out
+    # ---- reduced dynamics (docs/model.md §7–§10) -------------------------------------------------
+    def _states(self, what: str, out: int, **arrays: Any) -> dict[str, np.ndarray]:
+        """Validate q̄-space arrays (..., m) for the call ``what`` with ``out`` result entries per state: their
+        batch shapes must broadcast and the broadcast batch be within the batch limits (ValueError names
+        them; :func:`~dvrk_model._validate.batched_states`, checked before anything is allocated)."""
+        return batched_states(what, self._m, out, **arrays)
 
     def _finite(self, what: str, compute: Any, states: dict[str, np.ndarray], checked: Any = None) -> np.ndarray:
         """Run ``compute()`` without floating-point warnings; ValueError (naming the inputs) unless finite.
@@ -461,11 +473,11 @@ class PSM:
 
         Every body of the tree, no armature, no friction (see :meth:`actuator_forces`).
         """
-        if self._single_state is not None:            # one state on the compiled extension: ~0.3 µs
+        if self._single_state is not None:         # one state on the compiled extension: ~0.3 µs
             out = self._single_state.rnea(qbar, qbar_d, qbar_dd)
             if out is not None:
                 return out
-        s = self._states(qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
+        s = self._states("PSM.rnea", self._m, qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
         return self._finite("PSM.rnea", lambda: self._evaluator.rnea(s["qbar"], s["qbar_d"], s["qbar_dd"]), s)
 
     def gravity(self, qbar: Any) -> np.ndarray:
@@ -474,7 +486,7 @@ class PSM:
             out = self._single_state.gravity(qbar)
             if out is not None:
                 return out
-        s = self._states(qbar=qbar)
+        s = self._states("PSM.gravity", self._m, qbar=qbar)
         return self._finite("PSM.gravity", lambda: self._evaluator.gravity(s["qbar"]), s)
 
     def velocity_term(self, qbar: Any, qbar_d: Any) -> np.ndarray:
@@ -483,7 +495,7 @@ class PSM:
             out = self._single_state.velocity_term(qbar, qbar_d)
             if out is not None:
                 return out
-        s = self._states(qbar=qbar, qbar_d=qbar_d)
+        s = self._states("PSM.velocity_term", self._m, qbar=qbar, qbar_d=qbar_d)
         return self._finite("PSM.velocity_term", lambda: self._evaluator.velocity_term(s["qbar"], s["qbar_d"]), s)
 
     def mass_matrix(self, qbar: Any) -> np.ndarray:
@@ -492,7 +504,7 @@ class PSM:
             out = self._single_state.mass_matrix(qbar)
             if out is not None:
                 return out
-        s = self._states(qbar=qbar)
+        s = self._states("PSM.mass_matrix", self._m * self._m, qbar=qbar)
         return self._finite("PSM.mass_matrix", lambda: self._evaluator.mass_matrix(s["qbar"]), s)
 
     def coriolis(self, qbar: Any, qbar_d: Any) -> np.ndarray:
@@ -501,22 +513,22 @@ class PSM:
             out = self._single_state.coriolis(qbar, qbar_d)
             if out is not None:
                 return out
-        s = self._states(qbar=qbar, qbar_d=qbar_d)
+        s = self._states("PSM.coriolis", self._m * self._m, qbar=qbar, qbar_d=qbar_d)
         return self._finite("PSM.coriolis", lambda: self._evaluator.coriolis(s["qbar"], s["qbar_d"]), s)
 
     def regressor(self, qbar: Any, qbar_d: Any, qbar_dd: Any) -> np.ndarray:
-        """``Ȳ`` (..., m, p) with ``regressor @ parameters == actuator_forces`` (SPEC §13).
+        """``Ȳ`` (..., m, p) with ``regressor @ parameters == actuator_forces`` (docs/model.md §10).
 
         Columns: ``Aᵀ Y`` of the bodies' standard parameters (Newton–Euler structure,
         :func:`dvrk_model.newton_euler.regressor`; the evaluator's rigid regressor), then per
         actuated joint j and actuation term t ``e_j basis_t(q̄̇_j, q̄̈_j)`` (:mod:`dvrk_model.actuation`).
         Independent of the parameters.
         """
-        if self._single_state is not None:            # the compiled kernel: rigid and actuation columns at once
+        if self._single_state is not None:         # the compiled kernel: rigid and actuation columns at once
             out = self._single_state.regressor(qbar, qbar_d, qbar_dd)
             if out is not None:
                 return out
-        s = self._states(qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
+        s = self._states("PSM.regressor", self._m * len(self.parameter_names), qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
         checked = False
 
         def compute() -> np.ndarray:
@@ -544,7 +556,7 @@ class PSM:
             out = self._single_state.actuator_forces(qbar, qbar_d, qbar_dd)
             if out is not None:
                 return out
-        s = self._states(qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
+        s = self._states("PSM.actuator_forces", self._m, qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
         out = self._finite("PSM.actuator_forces", lambda: self._evaluator.actuator_forces(
             s["qbar"], s["qbar_d"], s["qbar_dd"], self.actuation), s)
         return out + self.actuation.extra_forces(s["qbar"], s["qbar_d"]) if extra else out
@@ -563,7 +575,7 @@ class PSM:
             out = self._single_state.forward_dynamics(qbar, qbar_d, tau)
             if out is not None:
                 return out
-        s = self._states(qbar=qbar, qbar_d=qbar_d, tau=tau)
+        s = self._states("PSM.forward_dynamics", self._m, qbar=qbar, qbar_d=qbar_d, tau=tau)
         if extra:                            # the extra friction terms are a bias like the others
             s["tau"] = s["tau"] - self.actuation.extra_forces(s["qbar"], s["qbar_d"])
         return self._finite("PSM.forward_dynamics", lambda: self._evaluator.forward_dynamics(
@@ -571,13 +583,14 @@ class PSM:
 
     def potential_energy(self, qbar: Any) -> np.ndarray:
         """Potential energy ``U = −Σ m_k g0ᵀ p_Ck`` [J] (...,), zero with every CoM at the origin of frame 0."""
+        q = self._qbar(qbar, what="PSM.potential_energy")
         with np.errstate(all="ignore"):
-            U = self.tree_model.potential_energy(self.joint_map(qbar))
+            U = self.tree_model.potential_energy(self._joint_map(q))
         return finite_result("PSM.potential_energy", U, qbar=qbar, g0=self.g0, parameters=self.parameters)
 
     def kinetic_energy(self, qbar: Any, qbar_d: Any) -> np.ndarray:
         """Kinetic energy ``½ q̄̇ᵀ (B̄ + I_a) q̄̇`` [J] (...,) (rotor inertia included)."""
-        s = self._states(qbar=qbar, qbar_d=qbar_d)
+        s = self._states("PSM.kinetic_energy", self._m * self._m, qbar=qbar, qbar_d=qbar_d)
         B = self.mass_matrix(s["qbar"]) + np.diag(self.actuation.armature)
         with np.errstate(all="ignore"):
             T = 0.5 * np.einsum("...i,...ij,...j->...", s["qbar_d"], B, s["qbar_d"])
@@ -585,7 +598,7 @@ class PSM:
 
     def dissipated_power(self, qbar_d: Any) -> np.ndarray:
         """Power [W] (...,) that joint friction takes out of the arm at ``qbar_d`` (≥ 0)."""
-        return self.actuation.dissipation(self._qbar(qbar_d, "qbar_d"))
+        return self.actuation.dissipation(self._qbar(qbar_d, "qbar_d", what="PSM.dissipated_power", out=self._m))
 
     # ---- compensation (holding torque, feed-forward) --------------------------------------------
     def holding_forces(self, qbar: Any) -> np.ndarray:
@@ -593,7 +606,7 @@ class PSM:
         ``actuator_forces(q̄, 0, 0) = ḡ(q̄) + f_o`` — gravity, the joint offsets (the identified yaw
         offset is ≈ 0.95 N·m, as large as the yaw gravity torque) and every other static term of the
         friction model. :meth:`gravity` alone does not hold the identified arm."""
-        q = self._qbar(qbar)
+        q = self._qbar(qbar, what="PSM.holding_forces", out=self._m)
         zero = np.zeros(q.shape)
         return self.actuator_forces(q, zero, zero)
 
@@ -604,7 +617,7 @@ class PSM:
         ``velocity_scale`` ``v_s`` (3,) [rad/s, rad/s, m/s], > 0: default :data:`VELOCITY_SCALE`
         (0.02 rad/s, 0.02 rad/s, 0.002 m/s); at ``|q̄̇| = 2 v_s`` the term is 96 % of ``f_c``.
         """
-        s = self._states(qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
+        s = self._states("PSM.feedforward", self._m, qbar=qbar, qbar_d=qbar_d, qbar_dd=qbar_dd)
         vs = smooth_velocity_scale(velocity_scale, self.arm.units)
         qd = s["qbar_d"]
         fc = self.actuation.coulomb

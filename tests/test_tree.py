@@ -1,10 +1,10 @@
-"""Linear parameters, the regressor and joint friction (SPEC §13) on the chain, the dVRK tree and random trees.
+"""Linear parameters, the regressor and joint friction (docs/model.md §10) on the chain, the dVRK tree and random trees.
 
 Independent computations used here:
 - the regressor's columns by Newton–Euler run with unit parameter vectors (``newton_euler.rnea`` with
   π = e_i: the dynamics are linear in π, so that is column i; the regressor itself never does this);
-- actuation terms written out here from SPEC §13 (Coulomb sign, viscous, offset, armature);
-- parallel-axis theorem and the pseudo-inertia of SPEC §13, written out here;
+- actuation terms written out here from docs/model.md §10 (Coulomb sign, viscous, offset, armature);
+- parallel-axis theorem and the pseudo-inertia of docs/model.md §10, written out here;
 - the numerical rank of the stacked regressor (SVD).
 """
 
@@ -144,7 +144,7 @@ def test_pseudo_inertia_decides_physical_consistency():
         arm.with_parameters(bad)
     bad = arm.parameters.copy()
     bad[-12] = -0.1
-    with pytest.raises(ValueError, match=r"Actuation.coulomb\[0\] \(yaw\) must be >= 0"):
+    with pytest.raises(ValueError, match=r"parameters: yaw.coulomb must be >= 0; got -0.1"):   # the user's name
         arm.with_parameters(bad)
     with pytest.raises(ValueError, match=r"parameters must have shape \(92,\); got shape \(3,\)"):
         arm.with_parameters([1, 2, 3])

@@ -35,7 +35,7 @@
 
 #include "psm_dynamics.c"
 
-#define PSM_SOURCE_SHA256 "d51e79d399c35769cb6c8e0d4c65991bcf7b37a424437ab6f89ac8472a168cc6"
+#define PSM_SOURCE_SHA256 "7dbd4c65d9e9be6b15db3d4bd4514d45e632c858f96b637adfbdfcf107afd1fc"
 
 /* ---- the vectorised batched kernels (psm_dynamics_simd.c), one copy per vector path ----------
  * baseline: the compiler's default target (SSE2 on x86-64; the portable vector code elsewhere);
@@ -181,7 +181,7 @@ static long min_batch_per_thread = 1024;
 static int read_state(PyObject *o, double x[PSM_NQ])
 {
     int i;
-    if (PyArray_Check(o)) {
+    if (PyArray_CheckExact(o)) {        /* not a subclass: a masked array's data would be read through its mask */
         PyArrayObject *a = (PyArrayObject *)o;
         const char *data;
         npy_intp stride;
