@@ -1,6 +1,6 @@
 """The dVRK's own joint conventions: joint values, efforts, frames, limits and gravity of a real PSM.
 
-Source: docs/model.md §5, §6, §7, §12, §13; ``ref/dvrk-psm.md`` §1–§2 (sawIntuitiveResearchKit
+Source: docs/model.md §5, §6, §7, §12, §13; the public dVRK files (sawIntuitiveResearchKit
 ``share/kinematic/PSM.json`` and ``share/tool/LARGE_NEEDLE_DRIVER_400006.json``; the
 dVRK Classic URDF, jhu-dvrk/dvrk_model ``urdf/Classic/PSM1.urdf.xacro``).
 

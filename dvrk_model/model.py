@@ -6,7 +6,8 @@ knew (:func:`psm_bodies`, :data:`ACTUATED`, :data:`PITCH_AXIS_OFFSET`, …), all
 that data.
 
 Source: docs/model.md §2–§5 (the notes' chain), §7 (the tree of the real mechanism),
-``ref/dvrk-psm.md`` §1–§3 (where the real bodies are). Every layer — the numeric
+the public dVRK files (sawIntuitiveResearchKit's PSM.json, jhu-dvrk's Classic URDF,
+WPI-AIM's dvrk_psm tree: where the real bodies are). Every layer — the numeric
 Newton–Euler (:class:`dvrk_model.PSM`), the symbolic derivation
 (:mod:`dvrk_model.symbolic`), the generated code, the URDF, the check, the drawing,
 the parameter files and the simulation — reads the arm from :func:`psm_bodies`;

@@ -1,8 +1,8 @@
 """The dVRK's joint conventions (dvrk_model.dvrk), checked against the dVRK's own models.
 
 Expected values come from outside dvrk.py: the controller's modified-DH table
-(sawIntuitiveResearchKit PSM.json + LARGE_NEEDLE_DRIVER_400006.json, ref/dvrk-psm.md §1),
-written out below, and the dVRK Classic URDF (ref/dvrk-classic-psm1.urdf, §2), read
+(sawIntuitiveResearchKit PSM.json + LARGE_NEEDLE_DRIVER_400006.json),
+written out below, and the dVRK Classic URDF (tests/data/dvrk-classic-psm1.urdf), read
 here with xml.etree and a small forward-kinematics walk that honours its mimic joints.
 """
 

@@ -5,7 +5,7 @@ files, the committed artefact, the command line and the picture.
 Independent references: MuJoCo 4 itself (its own composite-rigid-body and recursive Newton–Euler
 on the bodies of the MJCF, its constraint solver, its integrator) against the package's
 hand-written Newton–Euler (``reference_psm``) and its SciPy integration; the dVRK's joint map
-written out here from ref/dvrk-psm.md §1 (signs (−1, −1, +1), insertion offset 0.4318 − 0.4162 m,
+written out here from the controller's PSM.json (signs (−1, −1, +1), insertion offset 0.4318 − 0.4162 m,
 base rotation X), not taken from dvrk_model.dvrk.
 """
 
@@ -33,7 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 COMMITTED = ROOT / "mjcf" / "psm.xml"
 SEED = 20261214
 
-# The dVRK's joint map and base frame (ref/dvrk-psm.md §1 and dvrk.py's docstring), written out here
+# The dVRK's joint map and base frame (the controller's PSM.json and dvrk.py's docstring), written out here
 SIGNS = np.array([-1.0, -1.0, 1.0])
 INSERTION_SHIFT = 0.4318 - 0.4162                   # m: q̄3 = insertion − 0.0156
 X_BASE = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])

@@ -19,7 +19,7 @@ MODEL = ROOT / "docs" / "model.md"
 #: owned by other engineers this round (identification, friction, simulation, MuJoCo; the kernels): they
 #: replace their own citations
 NOT_YET = ("dvrk_model/identify/", "scripts/identify_dvrk.py", "dvrk_model/friction.py", "dvrk_model/simulate/",
-           "dvrk_model/mujoco/", "dvrk_model/codegen/", "dvrk_model/generated/", "scripts/bench_dynamics.py")
+           "dvrk_model/mujoco/")
 #: the name of the missing file, assembled so that this file does not cite it
 MISSING = "SP" + "EC"
 CITATION = re.compile(rf"\b{MISSING}\b")

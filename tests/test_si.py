@@ -1,7 +1,7 @@
 """The dVRK-Si PSM beside the Classic, and every dVRK instrument (issue 19).
 
-Every reference here is written from the public dVRK files as ``ref/dvrk-si-psm.md`` and
-``ref/dvrk-tools.md`` give them, not from the package's code:
+Every reference here is written from the public dVRK files (sawIntuitiveResearchKit's share/kinematic/
+and share/tool/, the jhu-dvrk Si URDF), not from the package's code:
 
 (a) the Si controller's modified-DH chain (``PSM_Si.json`` rows + an instrument's roll row, exact π/2);
 (b) the dVRK's Si gravity-compensation model (``PSM_Si_physical.json``: modified-DH rows with their
@@ -29,7 +29,7 @@ EXACT = 1e-12          # float64 identities (kinematics, loop closure, same mode
 PINOCCHIO = 1e-10      # the same dynamics computed by Pinocchio on a URDF
 GC_FILE = 5e-5         # the dVRK's Si gravity model with its rounded constants (ref §2: ~1.3e-5 measured)
 
-# ---- the Si controller, PSM_Si.json (ref dvrk-si-psm.md §1) -----------------------------------
+# ---- the Si controller, PSM_Si.json (sawIntuitiveResearchKit) -----------------------------------
 SI_LOWER = np.array([-2.964, -1.265, 0.0])
 SI_UPPER = np.array([2.964, 1.301, 0.29])
 SI_EFFORT = np.array([17.0845, 17.0845, 40.9063])
@@ -129,7 +129,7 @@ def random_gravity(rng: np.random.Generator) -> np.ndarray:
     return 9.81 * v / np.linalg.norm(v)
 
 
-# ---- the instruments of ref/dvrk-tools.md: name → roll-row D [m] --------------------------------
+# ---- the instruments of sawIntuitiveResearchKit share/tool/: name → roll-row D [m] --------------------------------
 TOOLS_MD = {
     "BOWEL_GRASPER_400127": 0.4162, "CADIERE_FORCEPS_400049": 0.4162, "CADIERE_FORCEPS_420049": 0.467,
     "CURVED_SCISSORS_400178": 0.4162, "CURVED_SCISSORS_420178": 0.467, "DEBAKEY_FORCEPS_400036": 0.4162,
@@ -158,7 +158,7 @@ TOOLS_MD = {
 
 
 def generation_of(name: str) -> str:
-    """ref/dvrk-tools.md: model numbers 420xxx are Si instruments, the others (400xxx, 410298) Classic."""
+    """The tool files: model numbers 420xxx are Si instruments, the others (400xxx, 410298) Classic."""
     return "si" if "_420" in name else "classic"
 
 
@@ -271,7 +271,7 @@ def test_pivots_where_the_gravity_model_puts_them():
     (its base 0.63002 m = 0.2913 + 0.33872 from the RCM along the yaw axis, axes of the controller's base)."""
     rng = np.random.default_rng(24)
     arm = PSM(arm="si")
-    X = np.array([[0, 1, 0], [0, 0, 1], [1, 0, 0]], dtype=float)     # ref dvrk-psm.md §1
+    X = np.array([[0, 1, 0], [0, 0, 1], [1, 0, 0]], dtype=float)     # the controller's base frame (PSM.json)
     rcm = np.array([0.0, 0.2913 + 0.24652 + 0.0922, 0.0])
     worst = 0.0
     for q in random_q(rng, 100):

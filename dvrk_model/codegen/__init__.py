@@ -1,7 +1,7 @@
 """Generated code for the PSM's dynamics: a numpy module, C99 source and a CPython extension, from its tree.
 
-Source: SPEC.md §8–§9 (the notes "generate efficient functions from the partition"),
-§12–§13 (the tree, the linear parameters, friction). ``python -m dvrk_model.codegen``
+Source: docs/model.md §8–§9 (the notes "generate efficient functions from the partition"),
+§7 and §10 (the tree, the linear parameters, friction). ``python -m dvrk_model.codegen``
 takes the trees of :func:`dvrk_model.symbolic.derive` — the package's own Newton–Euler
 run on symbols, on the arm read from its one definition
 (:func:`dvrk_model.model.psm_bodies` of the body set :data:`TREE`) — eliminates common

@@ -50,7 +50,7 @@ def _sym_layout(m: int) -> tuple[int, ...]:
 
 
 def _actuation_basis(term: str, qd: Any, qdd: Any) -> Any:
-    """The function of the state that actuation parameter ``term`` multiplies (SPEC §13; sign(0) = 0)."""
+    """The function of the state that actuation parameter ``term`` multiplies (docs/model.md §10; sign(0) = 0)."""
     import sympy as sp
     return {"coulomb": sp.sign(qd), "viscous": qd, "offset": sp.S.One, "armature": qdd}[term]
 

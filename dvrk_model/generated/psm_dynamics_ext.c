@@ -35,7 +35,7 @@
 
 #include "psm_dynamics.c"
 
-#define PSM_SOURCE_SHA256 "7dbd4c65d9e9be6b15db3d4bd4514d45e632c858f96b637adfbdfcf107afd1fc"
+#define PSM_SOURCE_SHA256 "40e0ca8e78215b0fd770b9c162fefad308cabfc51168108e40f81b4594aa508f"
 
 /* ---- the vectorised batched kernels (psm_dynamics_simd.c), one copy per vector path ----------
  * baseline: the compiler's default target (SSE2 on x86-64; the portable vector code elsewhere);
