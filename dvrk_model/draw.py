@@ -275,10 +275,15 @@ def main(argv: list[str] | None = None) -> int:
                       description="Draw the PSM (without wrist) at q̄: every body, DH frames, parallelogram, RCM, "
                                   "tool axis.")
     default_q = [0.1 if u == "m" else 0.0 for u in UNITS]
-    p.add_argument("--qbar", type=finite_float, nargs=N_ACTUATED, default=default_q,
-                   metavar=tuple(f"Q{j + 1}" for j in range(N_ACTUATED)),
-                   help=", ".join(f"{n} [{u}]" for n, u in zip(ACTUATED, UNITS))
-                        + f" (insertion past the RCM; default {' '.join(f'{x:g}' for x in default_q)})")
+    pose = p.add_mutually_exclusive_group()
+    pose.add_argument("--qbar", type=finite_float, nargs=N_ACTUATED, default=None,
+                      metavar=tuple(f"Q{j + 1}" for j in range(N_ACTUATED)),
+                      help="home coordinates: " + ", ".join(f"{n} [{u}]" for n, u in zip(ACTUATED, UNITS))
+                           + f" (insertion past the RCM; default {' '.join(f'{x:g}' for x in default_q)})")
+    pose.add_argument("--q", type=finite_float, nargs=N_ACTUATED, default=None,
+                      metavar=("YAW", "PITCH", "INSERTION"),
+                      help="the pose in the dVRK controller's joint values instead (rad, rad, m; mapped with the "
+                           "arm's signs and its instrument's insertion offset, dvrk_model.dvrk.joints_from_dvrk)")
     p.add_argument("-o", "--output", required=True, help="image file (.png, .pdf, .svg)")
     p.add_argument("--view", nargs="+", choices=VIEWS, default=["3d"], help="one panel per view (default 3d)")
     p.add_argument("--bodies", choices=BODY_SETS, default=None,
@@ -302,7 +307,13 @@ def main(argv: list[str] | None = None) -> int:
         if args.geometry or args.g0 is not None:
             psm = psm._replace(geometry=Geometry(*args.geometry) if args.geometry else psm.geometry,
                                g0=psm.g0 if args.g0 is None else args.g0)
-        fig = draw_arm(psm, args.qbar, views=args.view, triad=args.triad, elev=args.elev, azim=args.azim)
+        if args.q is not None:
+            from .dvrk import joints_from_dvrk
+
+            qbar = joints_from_dvrk(args.q, arm=psm, tool_length=psm.tool_length)[0]
+        else:
+            qbar = default_q if args.qbar is None else args.qbar
+        fig = draw_arm(psm, qbar, views=args.view, triad=args.triad, elev=args.elev, azim=args.azim)
         save_figure(fig, args.output)
     except (ValueError, OSError) as exc:
         p.error(str(exc).splitlines()[0])

@@ -188,7 +188,24 @@ def test_cli_writes_the_drawing(tmp_path):
     assert main(["-o", str(notes), "--bodies", "notes"]) == 0 and notes.stat().st_size > 10_000
 
 
+def test_cli_takes_the_pose_in_dvrk_joint_values(tmp_path, monkeypatch):
+    """--q is the controller's joint values: q̄ = S q + s with the Classic's signs S = diag(−1, −1, +1) and
+    insertion offset s3 = −(0.4318 − 0.4162) m of its default instrument, the large needle driver (the
+    dVRK's PSM.json and LARGE_NEEDLE_DRIVER_400006.json, written out here); --tool-length moves s3."""
+    import dvrk_model.draw as draw
+
+    seen = []
+    real = draw.draw_arm
+    monkeypatch.setattr(draw, "draw_arm", lambda psm, qbar, **kw: seen.append(np.asarray(qbar)) or real(psm, qbar, **kw))
+    q = (0.3, -0.2, 0.14)
+    assert main(["--q", *map(str, q), "-o", str(tmp_path / "a.png")]) == 0
+    assert main(["--q", *map(str, q), "--tool-length", "0.40", "-o", str(tmp_path / "b.png")]) == 0
+    assert_close(seen[0], [-0.3, 0.2, 0.14 - (0.4318 - 0.4162)], atol=EXACT, what="q̄ of --q")
+    assert_close(seen[1], [-0.3, 0.2, 0.14 - (0.4318 - 0.40)], atol=EXACT, what="q̄ of --q, --tool-length 0.40")
+
+
 @pytest.mark.parametrize("argv, match", [
+    (["--qbar", "0", "0", "0", "--q", "0", "0", "0.1", "-o", "a.png"], "not allowed with argument"),
     (["--qbar", "0", "0"], "expected 3 argument"),
     (["--qbar", "0", "0", "x", "-o", "a.png"], "must be a real number"),
     (["--view", "top", "-o", "a.png"], "invalid choice"),
