@@ -57,7 +57,7 @@ import io
 import sys
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
-from typing import Any, Callable, Iterable
+from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 
@@ -287,6 +287,34 @@ def _layout_of(arm: PSM, urdf_xml: str) -> JointLayout:
         raise UrdfError(str(exc)) from None
 
 
+def _pin_limit_errors(arm: PSM, r: Any, velocity: Sequence[float]) -> tuple[float, float, float, float, float]:
+    """What Pinocchio's mimic and tree readings (``r``, :class:`dvrk_model._pin.Readings`) hold of the arm's
+    limits and friction, against the model: the largest error of the position, effort and velocity
+    limits of the mimic reading, of every tree joint's limits (multiplier × its driver's), and of the
+    damping and friction Pinocchio read (viscous, Coulomb)."""
+    act = arm.actuation
+    m3, mt = r.mimic, r.tree
+    lay = r.layout
+    lo_u, hi_u = np.sort(np.stack([lay.to_urdf(arm.limits.lower), lay.to_urdf(arm.limits.upper)]), axis=0)
+    im = r.idx_mimic
+    lim_err = max(np.abs(m3.lowerPositionLimit[im] - lo_u).max(), np.abs(m3.upperPositionLimit[im] - hi_u).max())
+    eff_err = np.abs(m3.effortLimit[im] - arm.limits.effort).max()
+    vel_err = np.abs(m3.velocityLimit[im] - np.asarray(velocity)).max()
+    # every joint of the tree reading (coupled ones too): multiplier × its driver's range, |multiplier| ×
+    # its velocity and effort limits (URDF mimic offsets are 0)
+    tree_err = 0.0
+    for k, it in zip(r.moving, r.idx_tree):
+        j = int(np.flatnonzero(lay.A_u[k])[0])
+        mult = lay.A_u[k, j]
+        lo, hi = sorted((mult * lo_u[j], mult * hi_u[j]))
+        iv = mt.joints[mt.getJointId(lay.joints[k].name)].idx_v
+        tree_err = max(tree_err, abs(mt.lowerPositionLimit[it] - lo), abs(mt.upperPositionLimit[it] - hi),
+                       abs(mt.velocityLimit[iv] - abs(mult) * velocity[j]),
+                       abs(mt.effortLimit[iv] - abs(mult) * arm.limits.effort[j]))
+    dyn_err = max(np.abs(m3.damping[im] - act.viscous).max(), np.abs(m3.friction[im] - act.coulomb).max())
+    return lim_err, eff_err, vel_err, tree_err, dyn_err
+
+
 def pinocchio_rows(arm: PSM, urdf_xml: str, states: States, progress: bool = False,
                    regressor: Callable[..., Any] | None = None) -> list[CheckRow]:
     """Pinocchio's two readings of ``urdf_xml`` (mimic and tree) against the model, per state.
@@ -376,24 +404,7 @@ def pinocchio_rows(arm: PSM, urdf_xml: str, states: States, progress: bool = Fal
         out["tree_regressor_pin"][s] = np.abs(Y @ pin_par - taut_pin).max()
         out["reg"][s] = np.abs(r.regressor_qbar(Y) - Y_ref[s]).max()
 
-    lay = r.layout
-    lo_u, hi_u = np.sort(np.stack([lay.to_urdf(arm.limits.lower), lay.to_urdf(arm.limits.upper)]), axis=0)
-    im = r.idx_mimic
-    lim_err = max(np.abs(m3.lowerPositionLimit[im] - lo_u).max(), np.abs(m3.upperPositionLimit[im] - hi_u).max())
-    eff_err = np.abs(m3.effortLimit[im] - arm.limits.effort).max()
-    vel_err = np.abs(m3.velocityLimit[im] - np.asarray(velocity)).max()
-    # every joint of the tree reading (coupled ones too): multiplier × its driver's range, |multiplier| ×
-    # its velocity and effort limits (URDF mimic offsets are 0)
-    tree_err = 0.0
-    for k, it in zip(r.moving, r.idx_tree):
-        j = int(np.flatnonzero(lay.A_u[k])[0])
-        mult = lay.A_u[k, j]
-        lo, hi = sorted((mult * lo_u[j], mult * hi_u[j]))
-        iv = mt.joints[mt.getJointId(lay.joints[k].name)].idx_v
-        tree_err = max(tree_err, abs(mt.lowerPositionLimit[it] - lo), abs(mt.upperPositionLimit[it] - hi),
-                       abs(mt.velocityLimit[iv] - abs(mult) * velocity[j]),
-                       abs(mt.effortLimit[iv] - abs(mult) * arm.limits.effort[j]))
-    dyn_err = max(np.abs(m3.damping[im] - act.viscous).max(), np.abs(m3.friction[im] - act.coulomb).max())
+    lim_err, eff_err, vel_err, tree_err, dyn_err = _pin_limit_errors(arm, r, velocity)
     par_err = np.abs(pin_par - M_par @ arm.tree_model.parameters.ravel()).max()
     K, D = TOL_KINEMATICS, TOL_DYNAMICS
     rcm_row = [_row("pin mimic: rcm frame at base origin", out["rcm"], K)] if has_rcm else []
