@@ -609,6 +609,63 @@ def _matrix(where: str, v: Any, shape: tuple[int, ...]) -> np.ndarray:
     return _frozen(as_float_array(where, v, shape))
 
 
+def _body_names(rows: list[dict[str, Any]], joint_names: tuple[str, ...], source: str) -> list[str]:
+    """The names of the ``[[bodies]]`` rows, in order, after checking each row's keys, parent (``base`` or an
+    earlier body), uniqueness and coupling length (one entry per actuated joint)."""
+    seen: list[str] = []
+    for k, r in enumerate(rows):
+        missing = {"name", "joint", "coupling"} - set(r)
+        if missing:
+            raise ValueError(f"{source}: bodies[{k}] misses {sorted(missing)}")
+        extra = set(r) - {"name", "parent", "joint", "d", "theta", "a", "alpha", "coupling", "offset", "description"}
+        if extra:
+            raise ValueError(f"{source}: bodies[{k}] ({r['name']}): unknown key(s) {sorted(extra)}")
+        parent = r.get("parent", "base")
+        if parent != "base" and parent not in seen:
+            raise ValueError(f"{source}: bodies[{k}] ({r['name']}): parent {parent!r} must be 'base' or an earlier body "
+                             f"({seen})")
+        if r["name"] in seen:
+            raise ValueError(f"{source}: body name {r['name']!r} appears twice")
+        if len(r["coupling"]) != len(joint_names):
+            raise ValueError(f"{source}: bodies[{k}] ({r['name']}): coupling must have {len(joint_names)} entries "
+                             f"(one per actuated joint {joint_names}); got {r['coupling']!r}")
+        seen.append(r["name"])
+    return seen
+
+
+def _controller(c: dict[str, Any], joint_names: tuple[str, ...], source: str) -> ControllerMap:
+    """The ``[controller]`` table: the dVRK controller's joint map, frames, limits and gravity."""
+    n = len(joint_names)
+    ctrl_missing = {"signs", "offset", "base_rotation", "tool_rotation", "lower", "upper", "effort"} - set(c)
+    if ctrl_missing:
+        raise ValueError(f"{source}: [controller] misses {sorted(ctrl_missing)}")
+    controller = ControllerMap(
+        joint_names=tuple(c.get("joint_names", joint_names)),
+        signs=_frozen(as_float_array(f"{source}: controller.signs", c["signs"], (n,)), int),
+        offset=tuple(c["offset"]),
+        base_rotation=_frozen(as_float_array(f"{source}: controller.base_rotation", c["base_rotation"], (3, 3)), int),
+        tool_rotation=_frozen(as_float_array(f"{source}: controller.tool_rotation", c["tool_rotation"], (3, 3)), int),
+        lower=_matrix(f"{source}: controller.lower", c["lower"], (n,)),
+        upper=_matrix(f"{source}: controller.upper", c["upper"], (n,)),
+        effort=_matrix(f"{source}: controller.effort", c["effort"], (n,)),
+        gravity=_matrix(f"{source}: controller.gravity", c.get("gravity", [0.0, 0.0, -9.81]), (3,)),
+        description=str(c.get("description", "")))
+    if len(controller.offset) != n:
+        raise ValueError(f"{source}: controller.offset must have {n} entries")
+    return controller
+
+
+def _parameter_sets(table: dict[str, Any]) -> dict[str, ParameterSet]:
+    """The ``[parameter_sets]`` table: name → file (a string, or a table with file, key, description, arm)."""
+    sets = {}
+    for set_name, d in table.items():
+        if isinstance(d, str):
+            d = {"file": d}
+        sets[set_name] = ParameterSet(set_name, str(d["file"]), d.get("key"), str(d.get("description", "")),
+                                      None if d.get("arm") is None else str(d["arm"]))
+    return sets
+
+
 def parse_arm(text: str, source: str = "<string>") -> Arm:
     """An :class:`Arm` from the TOML ``text`` (``source`` names it in messages). A ``base = "NAME"``
     key takes every missing top-level table from the shipped arm ``NAME``."""
@@ -637,24 +694,7 @@ def parse_arm(text: str, source: str = "<string>") -> Arm:
     rows = data["bodies"]
     if not isinstance(rows, list) or not rows:
         raise ValueError(f"{source}: [[bodies]] must list the bodies, parents first")
-    seen: list[str] = []
-    for k, r in enumerate(rows):
-        missing = {"name", "joint", "coupling"} - set(r)
-        if missing:
-            raise ValueError(f"{source}: bodies[{k}] misses {sorted(missing)}")
-        extra = set(r) - {"name", "parent", "joint", "d", "theta", "a", "alpha", "coupling", "offset", "description"}
-        if extra:
-            raise ValueError(f"{source}: bodies[{k}] ({r['name']}): unknown key(s) {sorted(extra)}")
-        parent = r.get("parent", "base")
-        if parent != "base" and parent not in seen:
-            raise ValueError(f"{source}: bodies[{k}] ({r['name']}): parent {parent!r} must be 'base' or an earlier body "
-                             f"({seen})")
-        if r["name"] in seen:
-            raise ValueError(f"{source}: body name {r['name']!r} appears twice")
-        if len(r["coupling"]) != len(joint_names):
-            raise ValueError(f"{source}: bodies[{k}] ({r['name']}): coupling must have {len(joint_names)} entries "
-                             f"(one per actuated joint {joint_names}); got {r['coupling']!r}")
-        seen.append(r["name"])
+    seen = _body_names(rows, joint_names, source)
     if data["tool_body"] not in seen:
         raise ValueError(f"{source}: tool_body {data['tool_body']!r} is none of the bodies {seen}")
     rcm = None
@@ -666,37 +706,13 @@ def parse_arm(text: str, source: str = "<string>") -> Arm:
     if "polar" in data:
         polar = tuple((r.get("d", 0), r.get("theta", 0), r.get("a", 0), r.get("alpha", 0), r.get("joint", "R"))
                       for r in data["polar"]["rows"])
-    controller = None
-    if "controller" in data:
-        c = data["controller"]
-        n = len(joint_names)
-        ctrl_missing = {"signs", "offset", "base_rotation", "tool_rotation", "lower", "upper", "effort"} - set(c)
-        if ctrl_missing:
-            raise ValueError(f"{source}: [controller] misses {sorted(ctrl_missing)}")
-        controller = ControllerMap(
-            joint_names=tuple(c.get("joint_names", joint_names)),
-            signs=_frozen(as_float_array(f"{source}: controller.signs", c["signs"], (n,)), int),
-            offset=tuple(c["offset"]),
-            base_rotation=_frozen(as_float_array(f"{source}: controller.base_rotation", c["base_rotation"], (3, 3)), int),
-            tool_rotation=_frozen(as_float_array(f"{source}: controller.tool_rotation", c["tool_rotation"], (3, 3)), int),
-            lower=_matrix(f"{source}: controller.lower", c["lower"], (n,)),
-            upper=_matrix(f"{source}: controller.upper", c["upper"], (n,)),
-            effort=_matrix(f"{source}: controller.effort", c["effort"], (n,)),
-            gravity=_matrix(f"{source}: controller.gravity", c.get("gravity", [0.0, 0.0, -9.81]), (3,)),
-            description=str(c.get("description", "")))
-        if len(controller.offset) != n:
-            raise ValueError(f"{source}: controller.offset must have {n} entries")
+    controller = _controller(data["controller"], joint_names, source) if "controller" in data else None
     instruments = _load_instruments()
     instruments.update(_instruments(data.get("instruments", {}), source))
     default_instrument = data.get("default_instrument")
     if default_instrument is not None and default_instrument not in instruments:
         raise ValueError(f"{source}: default_instrument {default_instrument!r} is not a known instrument")
-    sets = {}
-    for set_name, d in data.get("parameter_sets", {}).items():
-        if isinstance(d, str):
-            d = {"file": d}
-        sets[set_name] = ParameterSet(set_name, str(d["file"]), d.get("key"), str(d.get("description", "")),
-                                      None if d.get("arm") is None else str(d["arm"]))
+    sets = _parameter_sets(data.get("parameter_sets", {}))
     default_parameters = data.get("default_parameters")
     if default_parameters is not None and default_parameters not in sets:
         raise ValueError(f"{source}: default_parameters {default_parameters!r} is none of {sorted(sets)}")
