@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from ._limits import check_limit
+from ._limits import check_limit, limit_value
 
 __all__ = [
     "FLOAT_MAX",
@@ -187,7 +187,7 @@ def as_float_array(
         ok = False
     if not ok:
         raise ValueError(f"{name} must have shape {expected}; got shape {arr.shape}")
-    if batch_of is not None:                                          # before the finiteness check
+    if batch_of is not None and arr is not value:                     # converted: before the finiteness check
         _check_own_batch(batch_of, name, arr.shape, len(shape), out_per_state)
     if arr.dtype != object:
         named = index_names is not None and arr.ndim == 1 and len(index_names) == arr.size
@@ -295,6 +295,9 @@ def check_batch(what: str, batch: Sequence[int], out_per_state: int = 0, argumen
     shape is read: nothing is allocated, so the refusal takes microseconds whatever the size.
     """
     states = math.prod(int(s) for s in batch)
+    if states <= limit_value("batch_states") and (
+            not out_per_state or states * int(out_per_state) * 8 <= limit_value("batch_bytes")):
+        return states                                    # the common case: no message to build
     shape = tuple(int(s) for s in batch)
     if not arguments:
         where = f"{what}: the batch of shape {shape}"
