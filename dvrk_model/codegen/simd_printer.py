@@ -74,6 +74,12 @@ def _trig_angles(code: _Code) -> list[Any]:
     return sorted(found, key=str)
 
 
+#: the kernels compiled with GCC's pressure-aware pre-allocation scheduling on the AVX-512 path (a pragma around
+#: each): measured 6–14 % faster there (rnea, velocity term, actuator forces); the others, and the AVX2 path
+#: (16 registers), were slower with it
+SCHED_PRESSURE = ("rnea", "velocity_term", "actuator_forces")
+
+
 def _block_kernel(code: _Code, s: Any) -> str:
     k = code.kernel
     states = _state_symbols(s)
@@ -82,8 +88,13 @@ def _block_kernel(code: _Code, s: Any) -> str:
     nout = _n_out(code)
     consts = set(code.consts)
     reg = k.name == "regressor"
-    lines = [f"/* {k.name}: states [i0, i1), PSM_W at a time; returns the number of failed states */",
-             f"static long PSM_FN(psm_{k.name}_block)(long i0, long i1, const double *const s[3], const long step[3],",
+    sched = k.name in SCHED_PRESSURE
+    lines = ([f"/* {k.name}: GCC's register-pressure-aware scheduling before register allocation on the 8-lane path",
+              " * (32 vector registers; measured to pay there, and to cost on the 16-register AVX2 path) */",
+              "#if defined(__GNUC__) && !defined(__clang__) && PSM_W == 8", "#pragma GCC push_options",
+              '#pragma GCC optimize("schedule-insns", "sched-pressure")', "#endif"] if sched else [])
+    lines += [f"/* {k.name}: states [i0, i1), PSM_W at a time; returns the number of failed states */",
+              f"static long PSM_FN(psm_{k.name}_block)(long i0, long i1, const double *const s[3], const long step[3],",
              f"                                     const double k[{_c_macro(k, 'NK')}], double *out, const int *cols, int ncols)",
              "{", "    long i, bad = 0;", "    int l, c;" if reg else "    int l;"]
     for i, x in enumerate(code.consts):
@@ -143,6 +154,8 @@ def _block_kernel(code: _Code, s: Any) -> str:
     else:
         lines.append(f"        PSM_FN(psm_store_rows)(o, {nout}, out + i * {nout}, m);")
     lines += ["    }", "    return bad;", "}", ""]
+    if sched:
+        lines += ["#if defined(__GNUC__) && !defined(__clang__) && PSM_W == 8", "#pragma GCC pop_options", "#endif", ""]
     return "\n".join(lines)
 
 

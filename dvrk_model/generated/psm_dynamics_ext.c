@@ -35,7 +35,7 @@
 
 #include "psm_dynamics.c"
 
-#define PSM_SOURCE_SHA256 "40e0ca8e78215b0fd770b9c162fefad308cabfc51168108e40f81b4594aa508f"
+#define PSM_SOURCE_SHA256 "36ff5dc92f1bfcae50a72670e337d1fd97f71155ec8a4d578401fbc097ef50a1"
 
 /* ---- the vectorised batched kernels (psm_dynamics_simd.c), one copy per vector path ----------
  * baseline: the compiler's default target (SSE2 on x86-64; the portable vector code elsewhere);

@@ -210,6 +210,12 @@ PSM_INLINE long PSM_FN(psm_count_nonfinite)(const PSM_V *o, int n, const double 
 #endif
 }
 
+/* rnea: GCC's register-pressure-aware scheduling before register allocation on the 8-lane path
+ * (32 vector registers; measured to pay there, and to cost on the 16-register AVX2 path) */
+#if defined(__GNUC__) && !defined(__clang__) && PSM_W == 8
+#pragma GCC push_options
+#pragma GCC optimize("schedule-insns", "sched-pressure")
+#endif
 /* rnea: states [i0, i1), PSM_W at a time; returns the number of failed states */
 static long PSM_FN(psm_rnea_block)(long i0, long i1, const double *const s[3], const long step[3],
                                      const double k[PSM_RNEA_NK], double *out, const int *cols, int ncols)
@@ -499,6 +505,10 @@ static long PSM_FN(psm_rnea_block)(long i0, long i1, const double *const s[3], c
     return bad;
 }
 
+#if defined(__GNUC__) && !defined(__clang__) && PSM_W == 8
+#pragma GCC pop_options
+#endif
+
 /* gravity: states [i0, i1), PSM_W at a time; returns the number of failed states */
 static long PSM_FN(psm_gravity_block)(long i0, long i1, const double *const s[3], const long step[3],
                                      const double k[PSM_GRAVITY_NK], double *out, const int *cols, int ncols)
@@ -635,6 +645,12 @@ static long PSM_FN(psm_gravity_block)(long i0, long i1, const double *const s[3]
     return bad;
 }
 
+/* velocity_term: GCC's register-pressure-aware scheduling before register allocation on the 8-lane path
+ * (32 vector registers; measured to pay there, and to cost on the 16-register AVX2 path) */
+#if defined(__GNUC__) && !defined(__clang__) && PSM_W == 8
+#pragma GCC push_options
+#pragma GCC optimize("schedule-insns", "sched-pressure")
+#endif
 /* velocity_term: states [i0, i1), PSM_W at a time; returns the number of failed states */
 static long PSM_FN(psm_velocity_term_block)(long i0, long i1, const double *const s[3], const long step[3],
                                      const double k[PSM_VELOCITY_TERM_NK], double *out, const int *cols, int ncols)
@@ -907,6 +923,10 @@ static long PSM_FN(psm_velocity_term_block)(long i0, long i1, const double *cons
     }
     return bad;
 }
+
+#if defined(__GNUC__) && !defined(__clang__) && PSM_W == 8
+#pragma GCC pop_options
+#endif
 
 /* mass_matrix: states [i0, i1), PSM_W at a time; returns the number of failed states */
 static long PSM_FN(psm_mass_matrix_block)(long i0, long i1, const double *const s[3], const long step[3],
@@ -2222,6 +2242,12 @@ static long PSM_FN(psm_regressor_block)(long i0, long i1, const double *const s[
     return bad;
 }
 
+/* actuator_forces: GCC's register-pressure-aware scheduling before register allocation on the 8-lane path
+ * (32 vector registers; measured to pay there, and to cost on the 16-register AVX2 path) */
+#if defined(__GNUC__) && !defined(__clang__) && PSM_W == 8
+#pragma GCC push_options
+#pragma GCC optimize("schedule-insns", "sched-pressure")
+#endif
 /* actuator_forces: states [i0, i1), PSM_W at a time; returns the number of failed states */
 static long PSM_FN(psm_actuator_forces_block)(long i0, long i1, const double *const s[3], const long step[3],
                                      const double k[PSM_ACTUATOR_FORCES_NK], double *out, const int *cols, int ncols)
@@ -2522,6 +2548,10 @@ static long PSM_FN(psm_actuator_forces_block)(long i0, long i1, const double *co
     }
     return bad;
 }
+
+#if defined(__GNUC__) && !defined(__clang__) && PSM_W == 8
+#pragma GCC pop_options
+#endif
 
 /* forward_dynamics: states [i0, i1), PSM_W at a time; returns the number of failed states */
 static long PSM_FN(psm_forward_dynamics_block)(long i0, long i1, const double *const s[3], const long step[3],
