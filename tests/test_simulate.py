@@ -572,7 +572,41 @@ def test_cli_params_file_with_friction(tmp_path, capsys):
     assert s["dissipated_final"] > 0.01 and s["relative_energy_drift"] < COULOMB_REL
 
 
+def test_cli_writes_the_trajectory_csv(tmp_path, capsys):
+    """--csv (with --json too) writes every output sample: the columns read back are the summary's final
+    state, the time axis is the sample grid, and the header names each column with its unit."""
+    csv = tmp_path / "run.csv"
+    assert main(["--controller", "pd", "--duration", "0.2", "--sample-rate", "50", "--json", "--csv", str(csv),
+                 "--quiet"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    header = csv.read_text(encoding="utf-8").splitlines()[0].split(",")
+    data = np.loadtxt(csv, delimiter=",", skiprows=1)
+    assert header[:4] == ["t [s]", "qbar_yaw [rad]", "qbar_pitch [rad]", "qbar_insertion [m]"]
+    assert "tau_insertion [N]" in header and "qbar_d_pitch [rad/s]" in header
+    assert data.shape == (11, len(header))
+    assert_close(data[:, 0], np.linspace(0.0, 0.2, 11), atol=1e-12, what="sample times")
+    assert_close(data[-1, 1:4], s["qbar_final"], atol=1e-12, what="last row = the summary's final q̄")
+
+
+def test_cli_initial_state_in_dvrk_joint_values(capsys):
+    """--q0/--qd0 are the controller's values: q̄0 = S q0 + s, q̄̇0 = S q̇0 with the Classic's S = diag(−1, −1, +1)
+    and s3 = −(0.4318 − 0.4162) m of its default instrument (PSM.json, LARGE_NEEDLE_DRIVER_400006.json, written
+    out here): the run starts where --qbar0/--qbar-d0 of those values start it."""
+    q0, qd0 = (0.1, 0.2, 0.12), (0.05, -0.1, 0.01)
+    qbar0 = (-0.1, -0.2, 0.12 - (0.4318 - 0.4162))
+    qbar_d0 = (-0.05, 0.1, 0.01)
+    args = ["--duration", "0.05", "--sample-rate", "100", "--json", "--quiet"]
+    assert main(args + ["--q0", *map(str, q0), "--qd0", *map(str, qd0)]) == 0
+    a = json.loads(capsys.readouterr().out)
+    assert main(args + ["--qbar0", *map(str, qbar0), "--qbar-d0", *map(str, qbar_d0)]) == 0
+    b = json.loads(capsys.readouterr().out)
+    assert_close(a["qbar0"], qbar0, atol=1e-15, what="q̄0 of --q0")
+    assert_close(a["qbar_final"], b["qbar_final"], atol=1e-12, what="final q̄ of --q0 vs --qbar0")
+
+
 @pytest.mark.parametrize("argv, match", [
+    (["--qbar0", "0", "0", "0.1", "--q0", "0", "0", "0.1"], "not allowed with argument"),
+    (["--duration", "0.01", "--csv", "out.txt"], "expected a file name ending in .csv"),
     (["--controller", "lqr"], "invalid choice"),
     (["--duration", "-1"], "--duration: must be > 0"),
     (["--qbar0", "0", "0"], "expected 3 argument"),

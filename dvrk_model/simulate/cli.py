@@ -12,12 +12,23 @@ import numpy as np
 from ..backends import BACKENDS as PSM_BACKENDS
 from ..model import ACTUATED, BODY_SETS, N_ACTUATED, UNITS
 from ..psm import DEFAULT_G0, PSM
-from .common import BACKENDS, CONTROLLERS, METHODS
+from ..sim_result import SimulationResult
 from .backends import BackendUnavailable, Dynamics, dynamics_backend
-from .controllers import ComputedTorque, Controller, DEFAULT_KD, DEFAULT_KP, GravityCompensation, PDGravity, Quintic, Sinusoid, Trajectory, ZeroTorque
+from .common import BACKENDS, CONTROLLERS, METHODS
+from .controllers import (
+    DEFAULT_KD,
+    DEFAULT_KP,
+    ComputedTorque,
+    Controller,
+    GravityCompensation,
+    PDGravity,
+    Quintic,
+    Sinusoid,
+    Trajectory,
+    ZeroTorque,
+)
 from .integrate import simulate
 from .plot import plot_result
-
 
 CLI_DEFAULTS = {
     "qbar0": {"yaw": 0.0, "pitch": 0.0, "insertion": 0.1},
@@ -68,10 +79,17 @@ def _parser() -> argparse.ArgumentParser:
                    help="none: zero torque; gravity: gravity compensation; pd: PD + gravity compensation to "
                         "--target; ctc: computed torque tracking --trajectory (default: none)")
     p.add_argument("--duration", type=positive_float, default=2.0, help="simulated time [s] (default 2)")
-    p.add_argument("--qbar0", type=finite_float, nargs=N_ACTUATED, default=_defaults("qbar0"),
+    start = p.add_mutually_exclusive_group()
+    start.add_argument("--qbar0", type=finite_float, nargs=N_ACTUATED, default=_defaults("qbar0"),
                    metavar=_joint_metavar("Q"), help=f"initial q̄: {joints} (default {_fmt(_defaults('qbar0'))})")
-    p.add_argument("--qbar-d0", type=finite_float, nargs=N_ACTUATED, default=[0.0] * N_ACTUATED,
+    rate = p.add_mutually_exclusive_group()
+    rate.add_argument("--qbar-d0", type=finite_float, nargs=N_ACTUATED, default=[0.0] * N_ACTUATED,
                    metavar=_joint_metavar("V"), help=f"initial q̄̇ [{_units('{}/s')}] (default 0)")
+    start.add_argument("--q0", type=finite_float, nargs=N_ACTUATED, default=None, metavar=("YAW", "PITCH", "INSERTION"),
+                       help="initial pose in the dVRK controller's joint values instead of --qbar0 (rad, rad, m; the "
+                            "arm's signs and its instrument's insertion offset, dvrk_model.dvrk.joints_from_dvrk)")
+    rate.add_argument("--qd0", type=finite_float, nargs=N_ACTUATED, default=None, metavar=("V1", "V2", "V3"),
+                      help="initial joint rates in the dVRK controller's values instead of --qbar-d0 (rad/s, rad/s, m/s)")
     p.add_argument("--target", type=finite_float, nargs=N_ACTUATED, default=_defaults("target"),
                    metavar=_joint_metavar("Q"),
                    help=f"pd set point, or end of the ctc quintic (default {_fmt(_defaults('target'))})")
@@ -104,6 +122,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--sample-rate", type=positive_float, default=200.0, help="output samples per second (default 200)")
     p.add_argument("--plot", metavar="PNG", help="write the plot there")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--csv", metavar="PATH", help="also write the trajectory there (CSV, one row per output sample: "
+                                                 "t [s], q̄, q̄̇, τ̄ and the reference if the controller has one)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
@@ -120,6 +140,43 @@ def _plant(args: argparse.Namespace) -> PSM:
     return arm
 
 
+def _start(args: argparse.Namespace, psm: PSM) -> tuple[list[float], list[float]]:
+    """The initial q̄, q̄̇: --qbar0/--qbar-d0, or --q0/--qd0 in the dVRK's values mapped with the arm's own
+    signs and instrument offset; the defaults where neither is given."""
+    qbar0, qbar_d0 = list(args.qbar0), list(args.qbar_d0)
+    if args.q0 is not None or args.qd0 is not None:
+        from ..dvrk import joints_from_dvrk, joints_to_dvrk
+
+        q0 = args.q0 if args.q0 is not None else joints_to_dvrk(qbar0, arm=psm, tool_length=psm.tool_length)[0]
+        mapped, rates, _ = joints_from_dvrk(q0, args.qd0, arm=psm, tool_length=psm.tool_length)
+        qbar0 = mapped.tolist()
+        if rates is not None:
+            qbar_d0 = rates.tolist()
+    return qbar0, qbar_d0
+
+
+def write_trajectory_csv(result: SimulationResult, path: str) -> str:
+    """Write ``result``'s samples to ``path`` (atomically) as CSV: ``t`` [s], then per joint ``qbar_<joint>``,
+    ``qbar_d_<joint>``, ``tau_<joint>`` (and ``reference_<joint>`` if the controller has a reference) in the
+    home coordinates' units (rad, m; rad/s, m/s; N·m, N), one row per output sample. Returns ``path``."""
+    from .._io import atomic_write_text
+
+    cols = [("t", result.t[:, None], "s")]
+    units = {"rad": ("rad", "rad/s", "N m"), "m": ("m", "m/s", "N")}
+    for key, arr in (("qbar", result.qbar), ("qbar_d", result.qbar_d), ("tau", result.tau),
+                     ("reference", result.reference)):
+        if arr is None:
+            continue
+        for j, (name, unit) in enumerate(zip(ACTUATED, UNITS)):
+            u = units[unit][{"qbar": 0, "reference": 0, "qbar_d": 1, "tau": 2}[key]]
+            cols.append((f"{key}_{name}", arr[:, j:j + 1], u))
+    header = ",".join(f"{name} [{u}]" for name, _, u in cols)
+    data = np.hstack([c for _, c, _ in cols])
+    lines = [header] + [",".join(repr(float(x)) for x in row) for row in data]
+    atomic_write_text(path, "\n".join(lines) + "\n")
+    return path
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point; exit 0 on a completed run, 2 on bad arguments, 1 if the solver failed."""
     parser = _parser()
@@ -131,19 +188,22 @@ def main(argv: list[str] | None = None) -> int:
     if args.params is not None and args.bodies is not None:
         parser.error("--params and --bodies exclude each other (the file has a bodies key)")
     try:
-        if args.plot:
-            from .._io import check_output_path
+        from .._io import IMAGE_SUFFIXES, check_outputs
 
-            check_output_path(args.plot, inputs=[args.params] if args.params else [])
+        check_outputs(("--plot", args.plot, IMAGE_SUFFIXES), ("--csv", args.csv, ".csv"),
+                      inputs=[args.params] if args.params else [])
         psm = _plant(args)
+        qbar0, qbar_d0 = _start(args, psm)
         # the controllers get a perfect model: the plant in the same backend (MuJoCo: the package's own)
         model = psm if args.backend == "mujoco" else dynamics_backend(psm, args.backend)
         controller = _build_controller(args, model)
-        result = simulate(psm, controller, args.qbar0, args.qbar_d0, args.duration, backend=args.backend,
+        result = simulate(psm, controller, qbar0, qbar_d0, args.duration, backend=args.backend,
                           method=args.method, rtol=args.rtol, atol=args.atol, sample_rate=args.sample_rate,
                           progress=False if args.quiet else None)
         if args.plot:
             plot_result(result, args.plot)
+        if args.csv:
+            write_trajectory_csv(result, args.csv)
     except (ValueError, BackendUnavailable, OSError) as exc:
         parser.error(str(exc).splitlines()[0])
     except FloatingPointError as exc:          # the motion itself broke down (e.g. a singular B̄)
@@ -155,4 +215,6 @@ def main(argv: list[str] | None = None) -> int:
         print(result.format_summary())
         if args.plot:
             print(f"plot written to {args.plot}")
+        if args.csv:
+            print(f"trajectory written to {args.csv}")
     return 0 if result.success else 1
