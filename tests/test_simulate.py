@@ -616,7 +616,7 @@ def test_cli_initial_state_in_dvrk_joint_values(capsys):
     (["--bodies", "wpi"], "invalid choice"),
     (["--params", "/nonexistent-folder/x.toml"], "cannot read parameter file"),
     (["--duration", "0.01", "--plot", "/nonexistent-folder/x.png"], "does not exist"),
-    (["--duration", "0.01", "--plot", "out.unknown"], "must end in one of"),
+    (["--duration", "0.01", "--plot", "out.unknown"], "expected a file name ending in .png"),
     (["--controller", "pd", "--kp", "-1", "1", "1"], "kp must be ≥ 0"),
 ])
 def test_cli_bad_arguments_exit_2_with_one_line(argv, match, capsys):
