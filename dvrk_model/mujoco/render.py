@@ -70,7 +70,8 @@ def render_png(path: str | Path, arm: PSM | None = None, *, qbar: Any = None, wi
     if q is not None and qbar is not None:
         raise ValueError("give the pose as q (dVRK values) or qbar (home coordinates), not both")
     u = as_float_array("q", RENDER_POSE if q is None and qbar is None else q, (N_ACTUATED,)) if qbar is None else None
-    qb = joints_from_dvrk(u)[0] if u is not None else as_float_array("qbar", qbar, (N_ACTUATED,))
+    qb = (joints_from_dvrk(u, arm=arm, tool_length=arm.tool_length)[0] if u is not None   # the arm's own map and tool
+          else as_float_array("qbar", qbar, (N_ACTUATED,)))
     images = [_render_image(mjcf_string(arm, formulation=f), arm, qb, width, height) for f in FORMULATIONS]
     fig = new_figure(figsize=(2 * width / 100, height / 100 + 0.6))
     titles = ("folded (default): exact dynamics, 3 joints;\nfolded links are not drawn",
