@@ -1,4 +1,4 @@
-"""Friction laws of the actuated joints as named terms, each linear in its coefficient (SPEC §13).
+"""Friction laws of the actuated joints as named terms, each linear in its coefficient (docs/model.md §11).
 
 Every term is ``coefficient_j · φ(q̄_j, q̄̇_j, q̄̈_j)`` per actuated joint j, in home coordinates
 (yaw rad, pitch rad, insertion m; efforts N·m, N·m, N). The four terms of
@@ -16,7 +16,16 @@ term                   φ                                             constraint
 ``spring``             ``q̄``: position-proportional (spring-like)       free         N·m/rad (N/m)
 ``spring_quadratic``   ``q̄²``                                          free         N·m/rad²
 ``coulomb_position``   ``q̄ sign(q̄̇)``: Coulomb growing with position    free         N·m/rad (N/m)
+``spring_cubic``       ``q̄³``                                          free         N·m/rad³ (N/m³)
+``spring_quartic``     ``q̄⁴``                                          free         N·m/rad⁴ (N/m⁴)
+``coulomb_quadratic``  ``q̄² sign(q̄̇)``: Coulomb growing toward both ends  free         N·m/rad² (N/m²)
 =====================  ============================================  ===========  ============
+
+The position polynomials (``spring`` … ``spring_quartic``, ``coulomb_position``, ``coulomb_quadratic``)
+describe what the bodies' rigid-body model cannot: cable and spring forces that vary along a joint's
+range (measured on both shared recordings: a held-out insertion residual that changes sign three
+times along the insertion, docs/model.md §11). They are fitted within the recording's range and
+grow fast outside it: a prediction far outside the recorded range should use a lower-order model.
 
 With ``viscous_positive`` the viscous coefficient is ``viscous + viscous_positive`` for q̄̇ > 0
 and ``viscous`` for q̄̇ < 0 (both ≥ 0). Friction models (:data:`MODELS`) are named sets of terms.
@@ -42,7 +51,7 @@ __all__ = ["BASIC_TERMS", "DISSIPATIVE", "EXTRA_TERMS", "MODELS", "SMOOTH_SCALE"
 BASIC_TERMS = ("coulomb", "viscous", "offset", "armature")
 #: Optional terms beyond them (functions of q̄ and q̄̇ only: no acceleration term among them).
 EXTRA_TERMS = ("coulomb_smooth", "viscous_positive", "drag", "stribeck", "spring", "spring_quadratic",
-               "coulomb_position")
+               "coulomb_position", "spring_cubic", "spring_quartic", "coulomb_quadratic")
 TERMS = BASIC_TERMS + EXTRA_TERMS
 #: Velocity scale v_s of ``coulomb_smooth`` per joint (rad/s, rad/s, m/s): tanh reaches 0.96 at 2 v_s.
 SMOOTH_SCALE = np.array([0.02, 0.02, 0.005])
@@ -73,6 +82,8 @@ MODELS: dict[str, tuple[str, ...]] = {
     "asymmetric": ("coulomb_smooth", "viscous", "viscous_positive", "drag", "offset", "spring", "armature"),
     "position": ("coulomb_smooth", "viscous", "viscous_positive", "drag", "offset", "spring", "spring_quadratic",
                  "coulomb_position", "armature"),
+    "polynomial": ("coulomb_smooth", "viscous", "viscous_positive", "drag", "offset", "spring", "spring_quadratic",
+                   "coulomb_position", "spring_cubic", "spring_quartic", "coulomb_quadratic", "armature"),
 }
 #: The model ``identify fit``/``calibrate`` use unless told (``auto`` chooses among :data:`MODELS`).
 DEFAULT_MODEL = "auto"
@@ -120,6 +131,12 @@ def basis(term: str, qbar: Any, qbar_d: Any, qbar_dd: Any) -> np.ndarray:
         out = q * q
     elif term == "coulomb_position":
         out = q * np.sign(v)
+    elif term == "spring_cubic":
+        out = q ** 3
+    elif term == "spring_quartic":
+        out = q ** 4
+    elif term == "coulomb_quadratic":
+        out = q * q * np.sign(v)
     else:
         raise ValueError(f"friction term must be one of {', '.join(TERMS)}; got {term!r}")
     return np.broadcast_to(out, shape)

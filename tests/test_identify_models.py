@@ -53,7 +53,8 @@ def test_friction_terms_closed_form():
     vs, vst = friction.SMOOTH_SCALE, friction.STRIBECK_SCALE
     expected = {"coulomb_smooth": np.tanh(v / vs), "viscous_positive": np.where(v > 0, v, 0.0),
                 "drag": v * np.abs(v), "stribeck": np.sign(v) * np.exp(-(v / vst) ** 2), "spring": q,
-                "spring_quadratic": q**2, "coulomb_position": q * np.sign(v)}
+                "spring_quadratic": q**2, "coulomb_position": q * np.sign(v), "spring_cubic": q**3,
+                "spring_quartic": q**4, "coulomb_quadratic": q**2 * np.sign(v)}
     assert set(expected) == set(friction.EXTRA_TERMS)
     for t, phi in expected.items():
         assert_close(friction.extra_forces({t: c}, q, v), c * phi, atol=EXACT, what=t)

@@ -69,6 +69,19 @@ def test_second_arm_held_out_block_and_stale_rows():
     assert np.sum(e) < np.sum(_score(classic, s, blk)), "the chosen friction law beats the package's old one"
 
 
+def test_second_arm_median_over_held_out_blocks_meets_the_target():
+    """The issue's 'other runs' proxy: fit (defaults) on 4 of 5 time blocks, score the 5th, median over the 5."""
+    s = idf.process(idf.read_recording(_need(SECOND)))
+    arm0 = PSM(g0=dvrk.g0_from_dvrk())
+    errs, models = [], []
+    for blk in idf.time_blocks(s.n, 5):
+        arm, choice = _default_fit(arm0, s.subset(~blk))
+        errs.append(_score(arm, s, blk))
+        models.append(choice.model)
+    med = np.median(errs, axis=0)
+    assert np.all(med <= SECOND_TARGET), (med, models)
+
+
 def test_across_arms_calibrate_ten_seconds():
     """Fit on the first arm, calibrate on 10 s (2000 rows) of the second, predict the rest of the second."""
     first = idf.process(idf.read_recording(_need(FIRST)))

@@ -36,7 +36,7 @@ K_ZERO = 1e-9
 RATE_RTOL = 0.05
 #: A joint whose position spans less than this (rad, rad, m) does not move.
 MIN_SPAN = 1e-4
-#: Warn above this condition number of the data's base regressor ...
+#: Warn above this condition number of the data's base regressor (columns scaled to unit norm) ...
 COND_WARN = 1e6
 #: ... and count a singular value below s_max / DATA_COND_MAX as zero (a base parameter the data
 #: cannot identify: an error).

@@ -36,13 +36,13 @@ from .prediction import predict, predict_samples, write_prediction
 from .processing import Processing, Samples, filter_signal, process, saturated_rows, stale_rows
 from .recordings import Recording, read_recording
 from .report import fit_summary, fit_table, plot_excitation, plot_fit, provenance, save_identified, write_report
-from .solvers import Fit, _sdp, identify, regressor_rows, relative_errors
+from .solvers import Fit, _sdp, identify, regressor_rows, regularization_scale, relative_errors
 
 PROG = "python -m dvrk_model.identify"
 #: calibrate's friction model unless told: the law ``fit --friction auto`` chooses on both shared
 #: recordings (the cross-validation of a 10 s recording is too noisy to choose among 41 parameters:
 #: it picks a poorer law there; measured in the README).
-CALIBRATE_FRICTION = "position"
+CALIBRATE_FRICTION = "polynomial"
 
 
 def _friction_arg(text: str) -> str:
@@ -376,7 +376,8 @@ def _nearest_consistent(arm: PSM, train: Sequence[Samples], terms: Sequence[str]
     W = np.vstack([regressor_rows(arm, g, base.extra)[:, base.independent] for g in groups])
     y = np.concatenate([g.tau.reshape(-1) for g in groups])
     params, _, st, desc = _sdp(arm, base, W, y, np.ones(len(y)), terms, PSEUDO_INERTIA_EPS, SDP_REGULARIZATION,
-                               extended_parameters(arm, base.extra), "CLARABEL")
+                               extended_parameters(arm, base.extra), "CLARABEL",
+                               reg_scale=regularization_scale(arm, base, groups))
     beta = base.beta(params)
     errors = relative_errors(y.reshape(-1, N_ACTUATED), (W @ beta).reshape(-1, N_ACTUATED))
     return Fit("sdp", base, beta, np.full(base.rank, np.nan), params, np.full(N_ACTUATED, np.nan), errors,

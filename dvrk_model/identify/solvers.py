@@ -104,21 +104,26 @@ def _check_moving(qbar: np.ndarray) -> None:
 
 
 def _check_excitation(arm: PSM, qbar: np.ndarray, Wb: np.ndarray, base: BaseParameters) -> tuple[int, float]:
-    """Rank and condition number of the data's base regressor; ValueError if a joint does not move
-    or the data cannot identify every base parameter; a warning if it is badly conditioned."""
+    """Rank and condition number of the data's base regressor with its columns scaled to unit norm
+    (independent of the parameters' units: a q̄⁴ column of the insertion in m is ~1e-3 of a q̄ column);
+    ValueError if a joint does not move or the data cannot identify every base parameter; a warning if
+    it is badly conditioned. ``Wb``: the base regressor, or its R factor (same singular values and
+    column norms)."""
     _check_moving(qbar)
-    s = np.linalg.svd(Wb, compute_uv=False)
+    norms = np.linalg.norm(Wb, axis=0)
+    Ws = Wb / np.where(norms > 0, norms, 1.0)
+    s = np.linalg.svd(Ws, compute_uv=False)
     rank = int(np.sum(s > s[0] / DATA_COND_MAX))
     if rank < base.rank:
-        _, _, Vt = np.linalg.svd(Wb, full_matrices=False)
+        _, _, Vt = np.linalg.svd(Ws, full_matrices=False)
         worst = [base.labels[i] for i in np.argsort(-np.abs(Vt[-1]))[:2]]
         raise ValueError(f"the trajectory does not excite the arm: the data's base regressor has rank {rank} < "
                          f"{base.rank} base parameters (unidentifiable, e.g. {'; '.join(worst)})")
     cond = float(s[0] / s[-1])
     if cond > COND_WARN:
-        _warn(f"the base regressor of the data is badly conditioned (cond {cond:.3g} > {COND_WARN:g}): "
-              "the base parameters are poorly determined; use a richer excitation")
-    return rank, cond
+        _warn(f"the base regressor of the data is badly conditioned (cond {cond:.3g} > {COND_WARN:g}, columns scaled "
+              "to unit norm): the base parameters are poorly determined; use a richer excitation")
+    return rank, float(np.linalg.cond(Wb))
 
 
 def _ls(Wb: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -235,12 +240,32 @@ def identify(arm: PSM, samples: Samples | Sequence[Samples], method: str = "sdp"
         zero = [N_BODY_PARAMETERS * k + 2 for k in translating_links(arm)] if symmetric_links else []
         params, u, solve_time, desc = _sdp(arm, bp, Wb, y, w, terms, eps, regularization,
                                            extended_parameters(arm, bp.extra) if prior is None
-                                           else np.asarray(prior, dtype=float), solver, zero, free=F, ridge=ridge)
+                                           else np.asarray(prior, dtype=float), solver, zero, free=F, ridge=ridge,
+                                           reg_scale=regularization_scale(arm, bp, groups))
         beta = bp.beta(params)
         offsets = u.reshape(-1, N_ACTUATED) if F.shape[1] else None
     tau_hat = (Wb @ beta + (F @ offsets.ravel() if offsets is not None else 0.0)).reshape(-1, N_ACTUATED)
     return Fit(method, bp, beta, std, params, sigma, relative_errors(y.reshape(-1, N_ACTUATED), tau_hat), cond, rank,
                solve_time, n_all, desc, weights, offsets)
+
+
+def regularization_scale(arm: PSM, bp: BaseParameters, groups: Sequence[Samples]) -> np.ndarray:
+    """Per extended parameter, the factor of its deviation from the prior in the SDP's regularisation:
+    1 for the arm's own parameters (body parameters, the four actuation terms), and for an extra friction
+    term of joint j the RMS of its φ over the samples (so its penalty is that of the force it makes, in
+    N·m or N, independent of the coefficient's unit: a q̄⁴ coefficient of the insertion in N/m⁴ would
+    otherwise be pulled to zero by the regularisation alone)."""
+    p = len(arm.parameters)
+    out = np.ones(p + N_ACTUATED * len(bp.extra))
+    if not bp.extra:
+        return out
+    q = np.vstack([g.qbar for g in groups])
+    v = np.vstack([g.qbar_d for g in groups])
+    for k, t in enumerate(bp.extra):
+        rms = np.sqrt(np.mean(friction.basis(t, q, v, np.zeros_like(v)) ** 2, axis=0))
+        for j in range(N_ACTUATED):
+            out[p + len(bp.extra) * j + k] = rms[j] if rms[j] > 0 else 1.0
+    return out
 
 
 def _offset_columns(counts: Sequence[int]) -> np.ndarray:
@@ -315,8 +340,10 @@ def _bounds(arm: PSM, bp: BaseParameters, terms: Sequence[str]) -> tuple[list[in
 def _sdp(arm: PSM, bp: BaseParameters, Wb: np.ndarray, y: np.ndarray, w: np.ndarray, terms: Sequence[str],
          eps: float, lam: float, prior: np.ndarray, solver: str,
          zero: Sequence[int] = (), *, free: np.ndarray | None = None,
-         ridge: tuple[float, np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray, float, str]:
-    """The physically consistent fit: see :func:`identify`. Returns (π̂, the free columns' values,
+         ridge: tuple[float, np.ndarray, np.ndarray] | None = None,
+         reg_scale: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, float, str]:
+    """The physically consistent fit: see :func:`identify`. ``reg_scale`` (p,): the regularisation is
+    ``lam Σ_i (reg_scale_i (π_i − prior_i))²`` (default all 1; :func:`regularization_scale`). Returns (π̂, the free columns' values,
     solve time, solver text). ``free`` (3 M, f): columns with unconstrained coefficients (own offsets).
 
     π is the extended parameter vector (:func:`~dvrk_model.identify.base.extended_names`). If the
@@ -349,7 +376,8 @@ def _sdp(arm: PSM, bp: BaseParameters, Wb: np.ndarray, y: np.ndarray, w: np.ndar
     r = bp.E.shape[0]
     fitted = R[:, :r] @ bp.E @ pi + (R[:, r:] @ u if nf else 0)
     data = cp.sum_squares(fitted - z) / rows
-    reg = lam * cp.sum_squares(pi - prior)
+    sc = np.ones(p) if reg_scale is None else np.asarray(reg_scale, dtype=float)
+    reg = lam * cp.sum_squares(cp.multiply(sc, pi - prior))
     if ridge is not None:
         rl, rd, rt = ridge
         reg = reg + rl * cp.sum(cp.multiply(np.asarray(rd, dtype=float), cp.square(bp.E @ pi - rt))) / rows
