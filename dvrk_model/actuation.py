@@ -1,7 +1,7 @@
 """What the motors add to the rigid body: rotor inertia and friction, as a list of named terms.
 
 Bottom layer (numpy only). Per actuated joint j the motor supplies, on top of the rigid-body
-force τ̄_j (SPEC §13)::
+force τ̄_j (docs/model.md §10)::
 
     actuator_force_j = τ̄_j + Σ_t  coefficient_{t,j} · basis_t(q̄̇_j, q̄̈_j)
 
@@ -89,7 +89,7 @@ ACTUATION_TERMS: tuple[str, ...] = tuple(t.name for t in TERMS)
 
 
 class Actuation:
-    """Rotor inertia and friction of each actuated joint, in home coordinates (SPEC §13).
+    """Rotor inertia and friction of each actuated joint, in home coordinates (docs/model.md §10).
 
     One coefficient vector (n,) per term of :data:`TERMS`, by keyword (``Actuation(coulomb=…,
     viscous=…, offset=…, armature=…)``) or positionally in :data:`TERMS` order; omitted terms

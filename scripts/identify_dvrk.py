@@ -3,7 +3,8 @@
 Usage::
 
     python scripts/identify_dvrk.py --data ../shared/data/dvrk-psm-recording/one_results.csv
-        [--period 1111] [-o TABLE.md] [--friction-study] [--write-defaults dvrk_model/data/identified_params.toml]
+        [--period 1111] [-o TABLE.md] [--friction-study] [--write-defaults dvrk_model/data/identified_params.toml] [--quiet]
+    python scripts/identify_dvrk.py --data .../one_results.csv --targets .../dvrk-psm2-recording/run1.csv
 
 The recording (WPI-AIM's ``one_results.csv``, format ``wpi``, 200 Hz) is read from the path
 given; nothing of it is copied anywhere. For each processing (WPI-AIM's, and this package's
@@ -17,7 +18,9 @@ of ``PSM()`` on the whole recording — the identified default parameter set, wh
 ``--write-defaults`` writes (with its provenance, not the data).
 
 ``--friction-study`` adds friction terms beyond the package's (linear in their coefficients,
-fitted by WLS on the same split) to measure what each earns on the held-out period.
+fitted by WLS on the same split) to measure what each earns on the held-out period. ``--targets RUN1``
+measures issue 21's targets with the defaults of ``identify fit`` and ``calibrate`` (the README's
+table). Progress goes to stderr (tqdm), off with ``--quiet`` or when stderr is not a terminal.
 """
 
 from __future__ import annotations
@@ -36,7 +39,7 @@ from dvrk_model.psm import ACTUATION_TERMS, Actuation
 
 SOURCE = ("WPI-AIM/dvrk_dynamics_identification, data/psm/measured_trajectory/one_results.csv "
           "(Wang et al., RA-L 4(4), 2019)")
-PRIOR = ("the representative cylinders of SPEC §11 (dvrk_model.links.default_links('dvrk')), zero friction "
+PRIOR = ("the representative cylinders of docs/model.md §13 (dvrk_model.links.default_links('dvrk')), zero friction "
          "and rotor inertia; sigma = 0, g0 = the dVRK's (0, 0, -9.81) in its base frame")
 PERIOD = 1111                     # samples: one period of the 0.18 Hz excitation at 200 Hz
 FRICTION = {"none": (), "c+v+o": ("coulomb", "viscous", "offset"), "c+v+o+armature": ACTUATION_TERMS}
@@ -44,11 +47,18 @@ PROCESSING = {"WPI-AIM (Ȳ of the filtered states)": idf.Processing(regressor_fi
               "parallel filtering (default)": idf.Processing()}
 
 
+def progress(total: int, desc: str, quiet: bool = False):
+    """A tqdm bar on stderr: off with --quiet or when stderr is not a terminal (as the package's commands)."""
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="fit", leave=False, disable=True if quiet else None, file=sys.stderr)
+
+
 def fmt(e: np.ndarray) -> str:
     return " | ".join(f"{x:.3f}" for x in e)
 
 
-def table(rec: idf.Recording, period: int) -> tuple[list[str], dict]:
+def table(rec: idf.Recording, period: int, bar=None) -> tuple[list[str], dict]:
     lines = [("| processing | bodies | friction | method | rank | cond | fit: yaw | pitch | insertion | "
               "held out: yaw | pitch | insertion | SDP solve [s] (wall) |"),
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -69,7 +79,9 @@ def table(rec: idf.Recording, period: int) -> tuple[list[str], dict]:
                     lines.append(f"| {pname} | {bodies} | {fname} | {method} | {base.rank} | {fit.cond:.3g} | "
                                  f"{fmt(fit.errors)} | {fmt(held)} | {st} |")
                     best[(pname, bodies, fname, method)] = held
-        for label, arm in (("representative cylinders (SPEC §11), no fit",
+                    if bar is not None:
+                        bar.update()
+        for label, arm in (("representative cylinders (docs/model.md §13), no fit",
                             PSM(links=default_links("dvrk"), g0=dvrk.g0_from_dvrk())),
                            ("PSM() as installed, no fit", PSM())):
             e_fit = idf.relative_errors(train.tau, idf.predict_samples(arm, train))
@@ -177,15 +189,13 @@ def _default_fit(arm: PSM, train: idf.Samples) -> tuple[PSM, str]:
     return idf.identify(arm, train, "sdp", choice.terms).arm(arm), choice.model
 
 
-def targets(psm1: str | None, psm2: str | None, folds: int = 5) -> list[str]:
+def targets(psm1: str | None, psm2: str | None, folds: int = 5, quiet: bool = False) -> list[str]:
     """Issue 21's targets with the defaults of ``identify fit`` and ``identify calibrate`` (see README)."""
-    from tqdm import tqdm
-
     from dvrk_model.identify.calibrate import calibrate
 
     lines = []
     steps = (folds + 3 if psm2 else 0) + (1 if psm1 else 0)
-    bar = tqdm(total=steps, desc="targets", leave=False, disable=None, file=sys.stderr)
+    bar = progress(steps, "targets", quiet)
     arm0 = PSM(g0=dvrk.g0_from_dvrk())
     if psm2:
         rec = idf.read_recording(psm2, "wpi")
@@ -249,18 +259,24 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--write-defaults", metavar="FILE", help="write the identified default parameter file")
     p.add_argument("--targets", metavar="PSM2_RUN1", help="issue 21's targets: the second arm's run1.csv "
                    "(and --data, the first arm's recording)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar (there is none when stderr is not a terminal)")
     args = p.parse_args(argv)
     if args.targets:
-        text = "\n".join(targets(args.data, args.targets))
+        text = "\n".join(targets(args.data, args.targets, quiet=args.quiet))
         print(text)
         if args.output:
             Path(args.output).write_text(text + "\n", encoding="utf-8")
         return 0
     rec = idf.read_recording(args.data, "wpi")
-    out, _ = table(rec, args.period)
+    n_fits = len(PROCESSING) * 2 * len(FRICTION) * len(idf.METHODS)
+    bar = progress(n_fits + 1 + bool(args.friction_study), "identify_dvrk", args.quiet)
+    out, _ = table(rec, args.period, bar)
     if args.friction_study:
         out += [""] + friction_study(rec, args.period)
+        bar.update()
     out += [""] + defaults(rec, args.period, args.write_defaults)
+    bar.update()
+    bar.close()
     text = "\n".join(out)
     print(text)
     if args.output:

@@ -314,3 +314,17 @@ def test_subnormal_time_step_names_the_file(tmp_path):
     p.write_text("t,q_yaw,q_pitch,q_insertion\n0,0,0,0.1\n5e-324,0,0,0.1\n1e-323,0,0,0.1\n")
     with pytest.raises(ValueError, match=r"t\.csv: column t has a time step"):
         idf.read_recording(p, "csv")
+
+
+def test_identify_dvrk_script_progress_is_off_when_quiet_or_not_a_terminal():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "identify_dvrk.py"
+    spec = importlib.util.spec_from_file_location("identify_dvrk", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert mod.progress(3, "x", quiet=True).disable
+    assert mod.progress(3, "x").disable            # pytest's stderr is not a terminal
+    out = subprocess.run([sys.executable, str(path), "--help"], capture_output=True, text=True, check=True).stdout
+    assert "--quiet" in out

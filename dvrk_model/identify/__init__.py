@@ -1,6 +1,6 @@
-"""Identification of the PSM's dynamics from recorded motion and efforts (SPEC §13).
+"""Identification of the PSM's dynamics from recorded motion and efforts (docs/model.md §10–§11).
 
-Source: SPEC.md §12–§13; Gautier 1990 (base parameters by QR with column pivoting);
+Source: docs/model.md §10–§12; Gautier 1990 (base parameters by QR with column pivoting);
 Wensing, Kim, Slotine 2017 (physical consistency as LMIs on the pseudo-inertia);
 Swevers et al. 1997 (Fourier excitation); Wang et al., RA-L 4(4) 2019 (the WPI-AIM
 package whose data format and processing are the defaults here, ``ref/dvrk-psm.md`` §3–§4).

@@ -126,7 +126,7 @@ def parameter_columns(arm: PSM, terms: Sequence[str] = ACTUATION_TERMS) -> np.nd
 
 def base_parameters(arm: PSM, terms: Sequence[str] = ACTUATION_TERMS, *, n_states: int = BASE_STATES,
                     seed: int = BASE_SEED, rtol: float = RANK_RTOL) -> BaseParameters:
-    """The base parameters of ``arm`` with the actuation ``terms`` (SPEC §13, Gautier 1990).
+    """The base parameters of ``arm`` with the actuation ``terms`` (docs/model.md §11, Gautier 1990).
 
     W = :meth:`~dvrk_model.PSM.regressor` stacked over ``n_states`` random states
     (:func:`structural_states`), restricted to :func:`parameter_columns`; ``W P = Q R`` by

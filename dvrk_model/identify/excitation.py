@@ -38,7 +38,7 @@ DENSE_POINTS = 2000
 
 def fourier_trajectory(t: Any, q0: Any, a: Any, b: Any, base_frequency: float
                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Swevers' finite Fourier series (SPEC §13) at times ``t`` (T,) [s]: ``(q, q̇, q̈)`` (T, 3).
+    """Swevers' finite Fourier series (docs/model.md §11) at times ``t`` (T,) [s]: ``(q, q̇, q̈)`` (T, 3).
 
     ``q_j(t) = q_j0 + Σ_l [a_jl/(l ω) sin(l ω t) − b_jl/(l ω) cos(l ω t)]``, ω = 2π ``base_frequency``;
     ``q0`` (3,), ``a``, ``b`` (3, L). Units as q̄ (rad, rad, m; a, b in units/s).

@@ -17,7 +17,7 @@ from .recordings import Recording
 
 @dataclass(frozen=True)
 class Processing:
-    """How a recording becomes samples for the regressor (SPEC §13; defaults: WPI-AIM's).
+    """How a recording becomes samples for the regressor (docs/model.md §11; defaults: WPI-AIM's).
 
     ``order``: Butterworth order (applied forwards and backwards, so the magnitude response is
     squared and the phase zero); ``cutoff`` [Hz]: its −3 dB frequency (one pass); ``cutoff=None``

@@ -153,7 +153,7 @@ def identify(arm: PSM, samples: Samples | Sequence[Samples], method: str = "sdp"
              regularization: float = SDP_REGULARIZATION, prior: Any = None, solver: str = "CLARABEL",
              symmetric_links: bool = True, own_offsets: bool = False,
              ridge: tuple[float, np.ndarray, np.ndarray] | None = None) -> Fit:
-    """Fit ``arm``'s parameters to processed samples (SPEC §13).
+    """Fit ``arm``'s parameters to processed samples (docs/model.md §11).
 
     ``method``: ``"ols"`` ``β̂ = argmin ‖W_b β − τ‖²``; ``"wls"`` the same with the rows of joint j
     weighted by ``1/σ_j``, σ_j the per-joint noise level of the OLS residual; ``"sdp"``
