@@ -328,3 +328,71 @@ def test_identify_dvrk_script_progress_is_off_when_quiet_or_not_a_terminal():
     assert mod.progress(3, "x").disable            # pytest's stderr is not a terminal
     out = subprocess.run([sys.executable, str(path), "--help"], capture_output=True, text=True, check=True).stdout
     assert "--quiet" in out
+
+
+# ---- memory: the regressor in pieces (issue 23) -----------------------------------------------------------
+PIECE_RTOL = 1e-8                # the pieces against the whole: the overlap leaves < 1e-16 of the filter's tail; what differs is
+                                 # the rounding of the 6th-order filter in transfer-function form (measured 1.2e-10 relative)
+#: bytes per sample the identification may add beyond its pieces' constant (the regressor stacked over the
+#: samples would be 3 × p × 8 ≈ 2.5 KB per copy, and was ~9–14 KB per sample with its copies)
+BYTES_PER_SAMPLE_MAX = 1500
+
+
+def test_regressor_in_pieces_equals_the_whole():
+    from dvrk_model.identify.solvers import regressor_chunks
+
+    arm = truth_arm()
+    s = _samples(law_arm("rich"), n=3000)
+    terms = ("coulomb_smooth", "drag")
+    whole = idf.regressor_rows(arm, s, terms)
+    sub = s.subset(np.arange(s.n) % 7 != 3)              # holes in the index, as a held-out block makes
+    whole_sub = idf.regressor_rows(arm, sub, terms)
+    for samples, ref in ((s, whole), (sub, whole_sub)):
+        got = np.zeros_like(ref)
+        import dvrk_model.identify.processing as pr
+
+        for sl, rows in samples.through_filter_chunks(lambda q, v, a: idf.extended_regressor(arm, terms, q, v, a),
+                                                      chunk=500):
+            got[3 * sl.start:3 * sl.stop] = rows.reshape(-1, ref.shape[1])
+        assert_close(got, ref, atol=PIECE_RTOL * np.max(np.abs(ref)), what="regressor in pieces of 500")
+        assert len(list(regressor_chunks(arm, samples, terms))) >= 1
+        assert pr.filter_margin(200.0) > 0
+
+
+def test_identify_from_pieces_equals_the_stacked_least_squares():
+    """WLS of identify (per-joint running QR) against numpy's lstsq on the stacked weighted regressor."""
+    arm = truth_arm()
+    s = _samples(law_arm("rich"), n=3000).usable_only()
+    terms = friction.model_terms("rich")
+    fit = idf.identify(arm, s, "wls", terms)
+    W = idf.regressor_rows(arm, s, fit.base.extra)[:, fit.base.independent]
+    y = s.tau.reshape(-1)
+    b, *_ = np.linalg.lstsq(W, y, rcond=None)
+    dof = len(y) - W.shape[1]
+    sig = np.sqrt(np.sum((y - W @ b).reshape(-1, 3) ** 2, axis=0) / (dof / 3) / s.noise_bandwidth)
+    w = np.tile(1 / sig, s.n)
+    bw, *_ = np.linalg.lstsq(W * w[:, None], y * w, rcond=None)
+    assert_close(fit.sigma, sig, rtol=1e-9, what="noise level per joint")
+    assert_close(fit.beta, bw, rtol=1e-7, atol=1e-9 * np.max(np.abs(bw)), what="WLS base parameters")
+    e = np.linalg.norm((y - W @ bw).reshape(-1, 3), axis=0) / np.linalg.norm(y.reshape(-1, 3), axis=0)
+    assert_close(fit.errors, e, rtol=1e-9, what="relative errors")
+
+
+def _peak_bytes(n: int) -> int:
+    import tracemalloc
+
+    s = _samples(law_arm("rich"), n=n)
+    tracemalloc.start()
+    tracemalloc.reset_peak()
+    base, _ = tracemalloc.get_traced_memory()
+    idf.identify(truth_arm(), s, "wls", friction.model_terms("rich"))
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    return peak - base
+
+
+@pytest.mark.slow
+def test_identify_memory_per_sample_is_bounded():
+    small, large = _peak_bytes(20_000), _peak_bytes(60_000)
+    per_sample = (large - small) / 40_000
+    assert per_sample < BYTES_PER_SAMPLE_MAX, f"{per_sample:.0f} bytes per sample (peaks {small}, {large})"

@@ -23,7 +23,7 @@ from ..model import ACTUATED, N_ACTUATED
 from ..psm import PSM
 from .base import BaseParameters, base_parameters, extended_names
 from .processing import Samples
-from .solvers import regressor_rows
+from .solvers import regressor_chunks
 
 __all__ = ["CV_FOLDS", "FrictionChoice", "choose_friction", "cv_scores", "time_blocks"]
 
@@ -80,22 +80,36 @@ class _Grams:
     the WLS fit of any column subset on any union of blocks is a small solve (no pass over the rows)."""
 
     def __init__(self, designs: Sequence[np.ndarray], targets: Sequence[np.ndarray], folds: int) -> None:
+        self._empty(designs[0].shape[1], folds)
+        for X, y in zip(designs, targets):
+            m = len(y) // N_ACTUATED
+            self.add(X, y, _block_ids(m, folds))
+
+    def _empty(self, p: int, folds: int) -> None:
         self.folds = folds
-        p = designs[0].shape[1]
         self.G = np.zeros((folds, N_ACTUATED, p, p))
         self.b = np.zeros((folds, N_ACTUATED, p))
         self.c = np.zeros((folds, N_ACTUATED))
         self.n = np.zeros((folds, N_ACTUATED))
-        self.yy_norm = np.zeros((folds, N_ACTUATED))
-        for X, y in zip(designs, targets):
-            m = len(y) // N_ACTUATED
-            for i, blk in enumerate(time_blocks(m, folds)):
-                for j in range(N_ACTUATED):
-                    Xj, yj = X[j::N_ACTUATED][blk], y[j::N_ACTUATED][blk]
-                    self.G[i, j] += Xj.T @ Xj
-                    self.b[i, j] += Xj.T @ yj
-                    self.c[i, j] += yj @ yj
-                    self.n[i, j] += len(yj)
+
+    @classmethod
+    def from_pieces(cls, pieces: Any, p: int, folds: int) -> "_Grams":
+        """From ``(X, y, block ids)`` pieces of the designs (rows 3 i + j; one block id per sample)."""
+        out = cls.__new__(cls)
+        out._empty(p, folds)
+        for X, y, ids in pieces:
+            out.add(X, y, ids)
+        return out
+
+    def add(self, X: np.ndarray, y: np.ndarray, ids: np.ndarray) -> None:
+        for i in np.unique(ids):
+            sel = ids == i
+            for j in range(N_ACTUATED):
+                Xj, yj = X[j::N_ACTUATED][sel], y[j::N_ACTUATED][sel]
+                self.G[i, j] += Xj.T @ Xj
+                self.b[i, j] += Xj.T @ yj
+                self.c[i, j] += yj @ yj
+                self.n[i, j] += len(yj)
 
     def scores(self, idx: Sequence[int]) -> np.ndarray:
         """Held-out e_j (folds, 3) of the WLS fit on columns ``idx``, fold i leaving out block i."""
@@ -112,6 +126,14 @@ class _Grams:
             res = np.array([self.c[i, j] - 2 * beta @ b[i, j] + beta @ G[i, j] @ beta for j in range(N_ACTUATED)])
             out[i] = np.sqrt(np.maximum(res, 0.0) / self.c[i])
         return out
+
+
+def _block_ids(n: int, folds: int) -> np.ndarray:
+    """(n,) the time block (0 … folds − 1) of each of n samples (:func:`time_blocks`)."""
+    ids = np.empty(n, dtype=int)
+    for i, m in enumerate(time_blocks(n, folds)):
+        ids[m] = i
+    return ids
 
 
 def _solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -143,7 +165,13 @@ def choose_friction(arm: PSM, samples: Samples | Sequence[Samples], candidates: 
     groups = [g.usable_only() for g in groups]
     if any(g.tau is None for g in groups):
         raise ValueError("the samples have no efforts (tau): choosing a friction model needs them")
-    grams = _Grams([regressor_rows(arm, g, union) for g in groups], [g.tau.reshape(-1) for g in groups], folds)
+    def pieces():                  # the regressor piece by piece (memory of one piece, not of the recording)
+        for g in groups:
+            ids = _block_ids(g.n, folds)
+            for sl, X in regressor_chunks(arm, g, union):
+                yield X, g.tau[sl].reshape(-1), ids[sl]
+
+    grams = _Grams.from_pieces(pieces(), len(col), folds)
     bases = {} if bases is None else bases
     scores, crit = {}, {}
     for m in names:

@@ -21,7 +21,10 @@ def predict_samples(arm: PSM, samples: Samples) -> np.ndarray:
     """What the motors supply according to ``arm`` at the samples: :meth:`~dvrk_model.PSM.actuator_forces`
     (M, 3), home coordinates (N·m, N·m, N); filtered like τ with parallel filtering
     (:meth:`Samples.through_filter`), so that it compares with the processed measured efforts."""
-    return samples.through_filter(arm.actuator_forces)
+    out = np.empty((samples.n, N_ACTUATED))
+    for sl, f in samples.through_filter_chunks(arm.actuator_forces):      # memory of one piece
+        out[sl] = f
+    return out
 
 
 def predict(arm: PSM, rec: Recording, options: Processing | None = None) -> np.ndarray:

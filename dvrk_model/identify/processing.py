@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -12,6 +12,14 @@ import numpy as np
 from .. import dvrk
 from ..arm import load_arm
 from ._common import DEFAULT_CUTOFF, DEFAULT_EDGE, DEFAULT_ORDER, MIN_SPAN, RATE_RTOL, SATURATION
+
+#: Recorded samples per piece when the regressor is computed in pieces (:meth:`Samples.through_filter_chunks`):
+#: its memory is ~3 KB per recorded sample of a piece, whatever the recording's length.
+REGRESSOR_CHUNK = 8192
+#: Fraction of its start below which the filter's impulse response counts as decayed (the overlap of the pieces)
+FILTER_TAIL = 1e-16
+#: Safety factor on the decay length of the slowest pole (filtfilt runs twice; its padding)
+FILTER_MARGIN_FACTOR = 1.5
 from .recordings import Recording
 
 
@@ -130,6 +138,34 @@ class Samples:
         flat = filter_signal(full.reshape(len(full), -1), self.rate, *self.filter)
         return flat.reshape(full.shape)[self.index]
 
+    def through_filter_chunks(self, fn: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray],
+                              chunk: int = REGRESSOR_CHUNK) -> Iterator[tuple[slice, np.ndarray]]:
+        """:meth:`through_filter` in pieces, for memory bounded independently of the recording's length:
+        yields ``(sl, out)`` with ``out`` = ``through_filter(fn)[sl]`` for consecutive slices ``sl`` of the
+        M samples whose recorded indices span at most ``chunk`` samples. With parallel filtering each
+        piece is evaluated and filtered over its span plus :func:`filter_margin` recorded samples each
+        side (clipped at the recording's ends, where it is then the same filter as on the whole): the
+        filter's impulse response has decayed below :data:`FILTER_TAIL` there, so the pieces agree with
+        the whole to rounding (tested)."""
+        if self.n == 0:
+            return
+        if self.states is None or self.filter is None:
+            for a in range(0, self.n, chunk):
+                sl = slice(a, min(a + chunk, self.n))
+                yield sl, fn(self.qbar[sl], self.qbar_d[sl], self.qbar_dd[sl])
+            return
+        margin = filter_margin(self.rate, *self.filter)
+        n_rec = len(self.states[0])
+        a = 0
+        while a < self.n:
+            b = int(np.searchsorted(self.index, self.index[a] + chunk, side="left"))
+            b = max(b, a + 1)
+            lo, hi = max(0, int(self.index[a]) - margin), min(n_rec, int(self.index[b - 1]) + 1 + margin)
+            full = fn(*(x[lo:hi] for x in self.states))
+            flat = filter_signal(full.reshape(len(full), -1), self.rate, *self.filter)
+            yield slice(a, b), flat.reshape(full.shape)[self.index[a:b] - lo]
+            a = b
+
     def subset(self, mask: Any) -> Samples:
         """The samples where ``mask`` (a boolean array or index array over the M samples) selects."""
         sel = np.arange(self.n)[mask]
@@ -158,6 +194,18 @@ def filter_signal(x: np.ndarray, rate: float, order: int = DEFAULT_ORDER, cutoff
 
     b, a = _butter(order, cutoff, rate)
     return filtfilt(b, a, np.asarray(x, dtype=float), axis=0)
+
+
+def filter_margin(rate: float, order: int = DEFAULT_ORDER, cutoff: float | None = DEFAULT_CUTOFF) -> int:
+    """Samples after which the filter's impulse response has decayed below :data:`FILTER_TAIL` of its
+    start (from its slowest pole p: ``FILTER_MARGIN_FACTOR · log(FILTER_TAIL) / log |p|``); 0 without filter."""
+    if cutoff is None:
+        return 0
+    from scipy.signal import tf2zpk
+
+    b, a = _butter(order, cutoff, rate)
+    r = float(np.max(np.abs(tf2zpk(b, a)[1])))
+    return int(math.ceil(FILTER_MARGIN_FACTOR * math.log(FILTER_TAIL) / math.log(r))) if 0 < r < 1 else 0
 
 
 def noise_bandwidth(rate: float, order: int = DEFAULT_ORDER, cutoff: float | None = DEFAULT_CUTOFF) -> float:

@@ -67,6 +67,9 @@ def _read_table(path: Path, header: bool) -> tuple[list[str] | None, np.ndarray]
     lines = [(i + 1, ln) for i, ln in enumerate(text.splitlines()) if ln.strip() and not ln.lstrip().startswith("#")]
     if not lines:
         raise ValueError(f"{path}: the recording is empty")
+    from .._limits import check_limit
+
+    check_limit("recording_samples", len(lines) - bool(header), f"the samples of {path}")
     names = None
     if header:
         names = [s.strip() for s in lines[0][1].split(",")]

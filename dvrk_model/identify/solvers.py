@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -30,6 +30,46 @@ def regressor_rows(arm: PSM, samples: Samples, extra: Sequence[str] = ()) -> np.
     ``extra`` friction terms appended (:func:`~dvrk_model.identify.base.extended_regressor`)."""
     Y = samples.through_filter(lambda q, v, a: extended_regressor(arm, extra, q, v, a))
     return Y.reshape(-1, Y.shape[-1])
+
+
+def regressor_chunks(arm: PSM, samples: Samples, extra: Sequence[str] = (), columns: Any = None
+                     ) -> Iterator[tuple[slice, np.ndarray]]:
+    """:func:`regressor_rows` in pieces: ``(sl, rows)`` with rows (3 m, k) of the samples ``sl``
+    (:meth:`Samples.through_filter_chunks`), restricted to ``columns`` if given."""
+    for sl, Y in samples.through_filter_chunks(lambda q, v, a: extended_regressor(arm, extra, q, v, a)):
+        Y = Y.reshape(-1, Y.shape[-1])
+        yield sl, (Y if columns is None else Y[:, columns])
+
+
+def _r_update(R: np.ndarray | None, rows: np.ndarray) -> np.ndarray:
+    """The R factor of ``[previous rows; rows]`` from the previous R factor (a running QR: memory of one piece)."""
+    from scipy.linalg import qr
+
+    stack = rows if R is None else np.vstack([R, rows])
+    if len(stack) == 0:
+        return np.zeros((0, rows.shape[1]))
+    return qr(stack, mode="r")[0][:min(stack.shape)]
+
+
+def joint_factors(arm: PSM, groups: Sequence[Samples], bp: BaseParameters, own_offsets: bool = False
+                  ) -> list[np.ndarray]:
+    """Per joint j, the R factor (c, c) of ``[W_b,j  F_j  y_j]`` (the base regressor's rows of joint j over
+    every sample of every recording, the own-offset columns F, the efforts), accumulated piece by piece
+    (:func:`regressor_chunks`): ``‖W_b,j β + F_j u − y_j‖² = ‖R_j [β; u; −1]‖²`` for every β, u, so the
+    least-squares fits, their residuals per joint and the SDP need these and never the stacked regressor."""
+    k = len(groups)
+    nf = N_ACTUATED * (k - 1) if own_offsets and k > 1 else 0
+    R: list[np.ndarray | None] = [None] * N_ACTUATED
+    for g_i, g in enumerate(groups):
+        for sl, W in regressor_chunks(arm, g, bp.extra, bp.independent):
+            m = sl.stop - sl.start
+            tau = g.tau[sl]
+            for j in range(N_ACTUATED):
+                F = np.zeros((m, nf))
+                if nf and g_i >= 1:
+                    F[:, N_ACTUATED * (g_i - 1) + j] = 1.0
+                R[j] = _r_update(R[j], np.hstack([W[j::N_ACTUATED], F, tau[:, j:j + 1]]))
+    return [r for r in R]
 
 
 def relative_errors(tau: np.ndarray, tau_hat: np.ndarray) -> np.ndarray:
@@ -72,8 +112,10 @@ class Fit:
 
     def predict(self, arm: PSM, samples: Samples) -> np.ndarray:
         """Efforts τ̄ (M, 3) of the fitted model at the samples (home coordinates)."""
-        return (regressor_rows(arm, samples, self.base.extra)[:, self.base.independent] @ self.beta
-                ).reshape(-1, N_ACTUATED)
+        out = np.empty((samples.n, N_ACTUATED))
+        for sl, W in regressor_chunks(arm, samples, self.base.extra, self.base.independent):
+            out[sl] = (W @ self.beta).reshape(-1, N_ACTUATED)
+        return out
 
     def arm(self, arm: PSM) -> PSM:
         """``arm`` with the identified parameters (``sdp`` only: standard parameters are needed)."""
@@ -200,53 +242,59 @@ def identify(arm: PSM, samples: Samples | Sequence[Samples], method: str = "sdp"
     if n_all < need:
         raise ValueError(f"{n_all} samples after processing is too few to fit {bp.rank} base parameters "
                          f"(need ≥ {need}); record longer")
-    Wb = np.vstack([regressor_rows(arm, g, bp.extra)[:, bp.independent] for g in groups])
-    y = np.concatenate([g.tau.reshape(-1) for g in groups])
-    F = _offset_columns([g.n for g in groups]) if own_offsets and len(groups) > 1 else np.zeros((len(y), 0))
-    m, r = Wb.shape
-    rank, cond = _check_excitation(arm, np.vstack([g.qbar for g in groups]), Wb, bp)
+    # per joint the R factor of [W_b F y] (memory of one piece of the regressor, not of the recording)
+    Rj = joint_factors(arm, groups, bp, own_offsets)
+    r = bp.rank
+    nf = Rj[0].shape[1] - r - 1
+    m = N_ACTUATED * n_all
+    yy = np.array([float(np.sum(R[:, -1] ** 2)) for R in Rj])
+
+    def rss(R: np.ndarray, x: np.ndarray) -> float:
+        return float(np.sum((R[:, :-1] @ x - R[:, -1]) ** 2))
+
+    S = np.vstack(Rj)                                  # the unweighted problem, (3 c) rows
+    rank, cond = _check_excitation(arm, np.vstack([g.qbar for g in groups]), S[:, :r], bp)
     kappa = float(np.mean([g.noise_bandwidth for g in groups]))
-    X = np.hstack([Wb, F])
     t0 = time.perf_counter()
-    beta, res = _ls(X, y)
-    dof = m - X.shape[1]
-    sigma = np.sqrt(np.sum(res.reshape(-1, N_ACTUATED) ** 2, axis=0) / (dof / N_ACTUATED) / kappa)
+    beta, *_ = np.linalg.lstsq(S[:, :-1], S[:, -1], rcond=None)
+    dof = m - (r + nf)
+    sigma = np.sqrt(np.array([rss(R, beta) for R in Rj]) / (dof / N_ACTUATED) / kappa)
     weights = np.ones(N_ACTUATED)
-    w = np.ones(m)
     if method in ("wls", "sdp"):
         weights = 1.0 / np.where(sigma > 0, sigma, 1.0)
-        w = np.tile(weights, n_all)
-    Xw, yw = X * w[:, None], y * w
+    Sw = np.vstack([wj * R for wj, R in zip(weights, Rj)])
+    Xw, yw = Sw[:, :-1], Sw[:, -1]
     A = Xw.T @ Xw
     if ridge is not None:                 # d relative to the data's weight on each β_i: λ dimensionless
         lam, d, target = ridge
-        D = np.zeros(X.shape[1])
+        D = np.zeros(Xw.shape[1])
         D[:r] = lam * np.asarray(d, dtype=float) * np.diag(A)[:r]
         ridge = (1.0, D[:r], np.asarray(target, dtype=float))
-        beta = np.linalg.solve(A + np.diag(D), Xw.T @ yw + D * np.concatenate([target, np.zeros(F.shape[1])]))
+        beta = np.linalg.solve(A + np.diag(D), Xw.T @ yw + D * np.concatenate([target, np.zeros(nf)]))
     else:
-        beta, _ = _ls(Xw, yw)
-    res_w = yw - Xw @ beta
-    s2 = float(res_w @ res_w) / dof / kappa
+        beta, *_ = np.linalg.lstsq(Xw, yw, rcond=None)
+    s2 = sum(wj**2 * rss(R, beta) for wj, R in zip(weights, Rj)) / dof / kappa
     cov = s2 * np.linalg.inv(A)
     if method != "ols":
         cond = float(np.linalg.cond(Xw[:, :r]))
     solve_time = time.perf_counter() - t0
     std = np.sqrt(np.diag(cov))
-    offsets = beta[r:].reshape(-1, N_ACTUATED) if F.shape[1] else None
+    offsets = beta[r:].reshape(-1, N_ACTUATED) if nf else None
+    full = beta
     beta, std = beta[:r], std[:r]
     params, desc = None, "numpy.linalg.lstsq" if ridge is None else "ridge least squares toward the prior"
     if method == "sdp":
         zero = [N_BODY_PARAMETERS * k + 2 for k in translating_links(arm)] if symmetric_links else []
-        params, u, solve_time, desc = _sdp(arm, bp, Wb, y, w, terms, eps, regularization,
+        params, u, solve_time, desc = _sdp(arm, bp, Sw[:, :r], yw, np.ones(len(yw)), terms, eps, regularization,
                                            extended_parameters(arm, bp.extra) if prior is None
-                                           else np.asarray(prior, dtype=float), solver, zero, free=F, ridge=ridge,
-                                           reg_scale=regularization_scale(arm, bp, groups))
+                                           else np.asarray(prior, dtype=float), solver, zero,
+                                           free=Sw[:, r:r + nf] if nf else None, ridge=ridge,
+                                           reg_scale=regularization_scale(arm, bp, groups), rows=m)
         beta = bp.beta(params)
-        offsets = u.reshape(-1, N_ACTUATED) if F.shape[1] else None
-    tau_hat = (Wb @ beta + (F @ offsets.ravel() if offsets is not None else 0.0)).reshape(-1, N_ACTUATED)
-    return Fit(method, bp, beta, std, params, sigma, relative_errors(y.reshape(-1, N_ACTUATED), tau_hat), cond, rank,
-               solve_time, n_all, desc, weights, offsets)
+        offsets = u.reshape(-1, N_ACTUATED) if nf else None
+        full = np.concatenate([beta, u]) if nf else beta
+    errors = np.sqrt(np.array([rss(R, full) for R in Rj]) / yy)
+    return Fit(method, bp, beta, std, params, sigma, errors, cond, rank, solve_time, n_all, desc, weights, offsets)
 
 
 def regularization_scale(arm: PSM, bp: BaseParameters, groups: Sequence[Samples]) -> np.ndarray:
@@ -341,7 +389,7 @@ def _sdp(arm: PSM, bp: BaseParameters, Wb: np.ndarray, y: np.ndarray, w: np.ndar
          eps: float, lam: float, prior: np.ndarray, solver: str,
          zero: Sequence[int] = (), *, free: np.ndarray | None = None,
          ridge: tuple[float, np.ndarray, np.ndarray] | None = None,
-         reg_scale: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, float, str]:
+         reg_scale: np.ndarray | None = None, rows: int | None = None) -> tuple[np.ndarray, np.ndarray, float, str]:
     """The physically consistent fit: see :func:`identify`. ``reg_scale`` (p,): the regularisation is
     ``lam Σ_i (reg_scale_i (π_i − prior_i))²`` (default all 1; :func:`regularization_scale`). Returns (π̂, the free columns' values,
     solve time, solver text). ``free`` (3 M, f): columns with unconstrained coefficients (own offsets).
@@ -357,7 +405,7 @@ def _sdp(arm: PSM, bp: BaseParameters, Wb: np.ndarray, y: np.ndarray, w: np.ndar
     nf = 0 if free is None else free.shape[1]
     Q, R = qr(np.hstack([Wb, free]) * w[:, None] if nf else Wb * w[:, None], mode="economic")
     z = Q.T @ (y * w)
-    rows = len(y)
+    rows = len(y) if rows is None else rows         # the data's rows (Wb, y may be an R factor of them)
     p = bp.E.shape[1]
     u = cp.Variable(nf) if nf else None
     if len(prior) != p:
