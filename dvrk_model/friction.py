@@ -45,7 +45,8 @@ from typing import Any
 import numpy as np
 
 __all__ = ["BASIC_TERMS", "DISSIPATIVE", "EXTRA_TERMS", "MODELS", "SMOOTH_SCALE", "STRIBECK_SCALE", "TERMS",
-           "DEFAULT_MODEL", "basis", "columns", "extra_dissipation", "extra_forces", "model_terms"]
+           "DEFAULT_MODEL", "basis", "columns", "extra_dissipation", "extra_forces", "model_terms", "not_carried",
+           "not_carried_note"]
 
 #: The package's four actuation terms (the layout of ``PSM.parameters``), in that order.
 BASIC_TERMS = ("coulomb", "viscous", "offset", "armature")
@@ -177,6 +178,22 @@ def dissipates(laws: Mapping[str, Any], rtol: float = DISSIPATION_RTOL) -> np.nd
                 scale = max(scale, float(np.max(np.abs(np.asarray(c, dtype=float)[j] * phi))))
         out[j] = bool(np.all(f * np.sign(v) >= -rtol * max(scale, 1e-300)))
     return out
+
+
+def not_carried(extra: Mapping[str, Any], carried: Sequence[str] = ()) -> list[str]:
+    """The terms of ``extra`` (name → coefficients) with a non-zero coefficient that an export cannot
+    carry (those not in ``carried``), in :data:`EXTRA_TERMS` order."""
+    return [t for t in EXTRA_TERMS if t in extra and t not in carried and np.any(np.asarray(extra[t], dtype=float))]
+
+
+def not_carried_note(fmt: str, extra: Mapping[str, Any], carried: Sequence[str] = ()) -> str:
+    """One line naming the extra friction terms ``fmt`` (e.g. 'URDF') leaves out, with their coefficients
+    ('' when it leaves none out): for the file's comment and a warning."""
+    left = not_carried(extra, carried)
+    if not left:
+        return ""
+    vals = "; ".join(f"{t} ({', '.join(f'{float(x):.6g}' for x in np.asarray(extra[t], dtype=float))})" for t in left)
+    return f"{fmt} cannot carry the extra friction terms {', '.join(left)}: left out: {vals}"
 
 
 def _check(extra: Mapping[str, Any]) -> None:

@@ -646,3 +646,61 @@ def test_without_mujoco_the_commands_name_the_package():
     p = _run("dvrk_model.check", "--mjcf", str(COMMITTED), "--samples", "2", pre=hide)
     assert p.returncode == 2 and "needs MuJoCo" in p.stderr and "pip install" in p.stderr, p.stderr
     assert len(p.stderr.strip().splitlines()) == 1
+
+
+# ---- the extra friction terms (dvrk_model.friction) in the export --------------------------------
+SPRING = {"spring": [0.5, 0.8, 5.0]}                                  # N·m/rad, N·m/rad, N/m
+SPRING_ACT = Actuation(coulomb=[0, 0, 0], viscous=[0.05, 0.04, 1.0], offset=[0.0, 0.0, -0.5], armature=[0.01, 0.02, 0.3],
+                       extra=SPRING)                                   # insertion at rest at q̄ = 0.1 m
+
+
+def test_spring_term_is_exact_in_mujocos_motor_bias():
+    arm = reference_psm(actuation=SPRING_ACT)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")                                 # spring is carried: no warning
+        m, d = _model(arm)
+    rng = np.random.default_rng(SEED + 7)
+    q, qd, _ = _states(arm, 20, rng)
+    tau = rng.uniform(-1, 1, (20, 3))
+    ref = arm.forward_dynamics(q, qd, tau)
+    for i in range(len(q)):
+        jv = _set(m, d, q[i], qd[i], tau[i])
+        assert _rel(SIGNS * d.qacc[jv], ref[i]) <= QACC_RTOL
+    # the bias by hand: the load −f_o − c q̄ in q̄ is S (−f_o − c q̄) in u
+    u = np.array([0.1, -0.2, 0.15])
+    qbar = SIGNS * u + np.array([0.0, 0.0, -INSERTION_SHIFT])
+    for j, name in enumerate(("yaw", "pitch", "insertion")):
+        b = m.actuator(name).biasprm
+        assert b[0] + b[1] * u[j] == pytest.approx(SIGNS[j] * (-SPRING_ACT.offset[j] - SPRING["spring"][j] * qbar[j]),
+                                                   abs=1e-12)
+
+
+def test_package_simulator_and_mujoco_agree_with_a_spring_term():
+    """The package's simulator runs PSM.forward_dynamics, which has the extra terms: against MuJoCo (another
+    engine, the spring in its motor bias), no gravity, zero torque, 2 s; and the spring matters."""
+    arm = reference_psm(g0=(0.0, 0.0, 0.0), actuation=SPRING_ACT)
+    q0 = (0.3, 0.2, 0.14)
+    ref = simulate(arm, ZeroTorque(), q0, None, 2.0, progress=False, sample_rate=500)
+    run = M.simulate_mujoco(arm, ZeroTorque(), q0, None, 2.0, sample_rate=500)
+    assert not ref.violations and run.success
+    err = np.abs(run.qbar - ref.qbar).max(axis=0)
+    assert np.all(err <= TRAJ_TOL), err
+    plain = reference_psm(g0=(0.0, 0.0, 0.0), actuation=SPRING_ACT.replace(extra={}))
+    without = simulate(plain, ZeroTorque(), q0, None, 2.0, progress=False, sample_rate=500)
+    assert np.all(np.abs(without.qbar - ref.qbar).max(axis=0) > 10 * TRAJ_TOL)
+
+
+def test_terms_mujoco_cannot_carry_are_named_in_a_warning_and_the_file():
+    act = SPRING_ACT.replace(extra={**SPRING, "drag": [0.01, 0.02, 0.3], "spring_cubic": [0.1, 0.0, 2.0]})
+    arm = reference_psm(actuation=act)
+    with pytest.warns(UserWarning, match=r"^MJCF cannot carry the extra friction terms drag, spring_cubic: left out"):
+        text = M.mjcf_string(arm)
+    assert "MJCF cannot carry the extra friction terms drag, spring_cubic" in text and "\n" not in \
+        text.split("MJCF cannot carry")[1].split("-->")[0].strip()
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        M.mjcf_string(arm, rigid=True)                                 # rigid: no friction at all, nothing to say

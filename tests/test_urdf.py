@@ -488,3 +488,21 @@ def test_rpy_at_gimbal_lock(pitch):
 
     R = Rotation.from_euler("xyz", [0.7, pitch, -0.4]).as_matrix()
     assert_close(U.matrix_from_rpy(U.rpy_from_matrix(R)), R, atol=ROT_EXACT, what="rpy at gimbal lock")
+
+
+def test_extra_friction_terms_urdf_cannot_carry_are_named():
+    import warnings
+
+    from dvrk_model import PSM
+    from dvrk_model import urdf as U
+
+    arm = PSM()
+    arm = arm._replace(actuation=arm.actuation.replace(extra={"spring": [0.5, 0.0, 5.0], "drag": [0.01, 0.02, 0.3]}))
+    with pytest.warns(UserWarning, match=r"^URDF cannot carry the extra friction terms drag, spring: left out: "
+                                         r"drag \(0\.01, 0\.02, 0\.3\); spring \(0\.5, 0, 5\)$"):
+        text = U.urdf_string(arm)
+    assert "URDF cannot carry the extra friction terms drag, spring" in text
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        plain = U.urdf_string(PSM())
+    assert "cannot carry" not in plain

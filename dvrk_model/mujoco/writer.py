@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import math
+import warnings
 import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .. import friction as _friction
 from .._io import atomic_write_text
 from ..dvrk import SIGNS, X, affine_map
 from ..model import ACTUATED, N_ACTUATED, TOOL_BODY
@@ -85,6 +87,12 @@ def mjcf_string(arm: PSM | None = None, *, rigid: bool = False, formulation: str
     lower, upper = _limits_u(arm)
     u0 = _u_home(arm)
     act = arm.actuation
+    # the extra friction terms: ``spring`` is exact in the motor's affine bias; MuJoCo has no element for the others
+    spring = np.zeros(N_ACTUATED) if rigid else np.asarray(act.extra.get("spring", np.zeros(N_ACTUATED)), dtype=float)
+    s_off = affine_map(arm=arm)[1]
+    note = "" if rigid else _friction.not_carried_note("MJCF", act.extra, ("spring",))
+    if note:
+        warnings.warn(note, stacklevel=2)
     X4 = np.eye(4)
     X4[:3, :3] = X
 
@@ -97,7 +105,9 @@ def mjcf_string(arm: PSM | None = None, *, rigid: bool = False, formulation: str
         f"joints yaw, pitch, insertion in the dVRK's values (measured_js), qpos0 = home. "
         "The parallelogram is folded into a 3-DoF polar tree with the same kinetic and potential energy "
         f"(part kinds: {', '.join(kinds)}; see dvrk_model.mjcf). Folded parts are not drawn: they are not "
-        "where the real bodies are. " + ("Rigid body only (rigid=True: no friction, no rotor inertia). " if rigid else "")))
+        "where the real bodies are. " + ("Rigid body only (rigid=True: no friction, no rotor inertia). " if rigid else "")
+        + ("The extra friction term spring (force c q̄ the motors supply) is the motors' affine bias. " if spring.any() else "")
+        + (f"{note}. " if note else "")))
     # MuJoCo refuses massless moving bodies and point masses (named sets have them): bound them, only then
     bound = ({"boundmass": "1e-12", "boundinertia": "1e-15"} if any(
         link.mass == 0 or np.linalg.eigvalsh(link.inertia)[0] <= 0 for link in arm.links) else {})
@@ -175,13 +185,14 @@ def mjcf_string(arm: PSM | None = None, *, rigid: bool = False, formulation: str
     acts = ET.SubElement(root, "actuator")
     for j in range(N_ACTUATED):
         e = arm.limits.effort[j]
-        if rigid or act.offset[j] == 0:
+        if rigid or (act.offset[j] == 0 and spring[j] == 0):
             ET.SubElement(acts, "motor", name=ACTUATED[j], joint=ACTUATED[j], gear="1", ctrllimited="true",
                           ctrlrange=_vec([-e, e]), forcelimited="true", forcerange=_vec([-e, e]))
-        else:   # the motor and the joint's constant offset load: force = ctrl − S f_o (ctrl = the motor's effort)
+        else:   # the motor and the joint's constant offset load and spring: force = ctrl − S (f_o + c s) − c u
+            # (ctrl = the motor's effort; q̄ = S u + s, so the load −f_o − c q̄ in q̄ is −S f_o − S c s − c u in u)
             ET.SubElement(acts, "general", name=ACTUATED[j], joint=ACTUATED[j], gear="1", ctrllimited="true",
                           ctrlrange=_vec([-e, e]), gainprm="1.0", biastype="affine",
-                          biasprm=_vec([-S[j] * act.offset[j], 0.0, 0.0]))
+                          biasprm=_vec([-S[j] * (act.offset[j] + spring[j] * s_off[j]) + 0.0, -spring[j] + 0.0, 0.0]))
     ET.indent(root, space="  ")
     return '<?xml version="1.0" encoding="utf-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
