@@ -385,6 +385,7 @@ def _peak_bytes(n: int) -> int:
     tracemalloc.start()
     tracemalloc.reset_peak()
     base, _ = tracemalloc.get_traced_memory()
+    idf.choose_friction(truth_arm(), s, ["classic", "rich"])        # what fit does by default, then the fit
     idf.identify(truth_arm(), s, "wls", friction.model_terms("rich"))
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
@@ -393,6 +394,7 @@ def _peak_bytes(n: int) -> int:
 
 @pytest.mark.slow
 def test_identify_memory_per_sample_is_bounded():
+    """tracemalloc's peak (numpy's buffers included) of choose_friction + identify at 20 k and 60 k samples."""
     small, large = _peak_bytes(20_000), _peak_bytes(60_000)
     per_sample = (large - small) / 40_000
     assert per_sample < BYTES_PER_SAMPLE_MAX, f"{per_sample:.0f} bytes per sample (peaks {small}, {large})"

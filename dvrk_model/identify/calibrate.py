@@ -24,9 +24,9 @@ from .. import friction
 from ..model import N_ACTUATED
 from ..psm import PSM
 from .base import BaseParameters, base_parameters, extended_parameters
-from .frictions import CV_FOLDS, time_blocks
+from .frictions import CV_FOLDS
 from .processing import Samples
-from .solvers import Fit, identify, regressor_rows
+from .solvers import Fit, identify, regressor_chunks
 
 __all__ = ["AT_PRIOR", "LAMBDAS", "Calibration", "calibrate", "friction_only"]
 
@@ -74,32 +74,47 @@ class Calibration:
                 "base_parameters_fitted": int(np.sum(self.resolution >= AT_PRIOR))}
 
 
-def _ridge_cv(W: np.ndarray, y: np.ndarray, d: np.ndarray, target: np.ndarray, lambdas: Sequence[float],
-              folds: int) -> dict[float, np.ndarray]:
-    """Held-out e_j (3,) averaged over time blocks for each λ (weights from each training set's OLS)."""
-    n = len(y) // N_ACTUATED
-    masks = time_blocks(n, folds)
+def _ridge_cv(grams: Any, d: np.ndarray, target: np.ndarray, lambdas: Sequence[float]) -> dict[float, np.ndarray]:
+    """Held-out e_j (3,) averaged over time blocks for each λ (weights from each training set's OLS), from
+    the per-block, per-joint Gram matrices ``grams`` (:class:`~dvrk_model.identify.frictions._Grams`)."""
+    folds = grams.folds
     out = {lam: np.zeros(N_ACTUATED) for lam in lambdas}
-    for blk in masks:
-        tr, te = np.repeat(~blk, N_ACTUATED), np.repeat(blk, N_ACTUATED)
-        Xt, yt = W[tr], y[tr]
-        b, *_ = np.linalg.lstsq(Xt, yt, rcond=None)
-        s = np.sqrt(np.mean((yt - Xt @ b).reshape(-1, N_ACTUATED) ** 2, axis=0))
-        w = np.tile(1.0 / np.where(s > 0, s, 1.0), len(yt) // N_ACTUATED)
-        Xw, yw = Xt * w[:, None], yt * w
-        A, v = Xw.T @ Xw, Xw.T @ yw
+    for i in range(folds):
+        tr = np.arange(folds) != i
+        A, v = _weighted(grams, tr)
         dd = d * np.diag(A)
         for lam in lambdas:
             beta = np.linalg.solve(A + lam * np.diag(dd) + 1e-12 * np.diag(np.diag(A)), v + lam * dd * target)
-            r = (y[te] - W[te] @ beta).reshape(-1, N_ACTUATED)
-            out[lam] += np.linalg.norm(r, axis=0) / np.linalg.norm(y[te].reshape(-1, N_ACTUATED), axis=0) / folds
+            out[lam] += np.sqrt(np.maximum(_rss(grams, [i], beta), 0.0) / grams.c[i]) / folds
     return out
+
+
+def _rss(grams: Any, blocks: Sequence[int], beta: np.ndarray) -> np.ndarray:
+    """Per joint ``‖y_j − X_j β‖²`` over the time ``blocks``, from the Grams."""
+    G, b, c = (x[list(blocks)].sum(0) for x in (grams.G, grams.b, grams.c))
+    return np.array([c[j] - 2 * beta @ b[j] + beta @ G[j] @ beta for j in range(N_ACTUATED)])
+
+
+def _weighted(grams: Any, blocks: Any) -> tuple[np.ndarray, np.ndarray]:
+    """``(W_bᵀ Λ² W_b, W_bᵀ Λ² y)`` over ``blocks`` (a mask of the time blocks), Λ the WLS weights 1/σ_j of
+    the OLS fit on the same blocks (σ_j² the mean squared residual of joint j)."""
+    from .frictions import _solve
+
+    idx = np.flatnonzero(blocks)
+    G, b, n = grams.G[idx].sum(0), grams.b[idx].sum(0), grams.n[idx].sum(0)
+    beta = _solve(G.sum(0), b.sum(0))
+    sig2 = np.maximum(_rss(grams, idx, beta), 0.0) / n
+    w2 = 1.0 / np.where(sig2 > 0, sig2, 1.0)
+    return np.tensordot(w2, G, 1), np.tensordot(w2, b, 1)
 
 
 def calibrate(prior: PSM, samples: Samples, terms: Sequence[str], *, folds: int = CV_FOLDS,
               lambdas: Sequence[float] = LAMBDAS, method: str = "sdp") -> Calibration:
     """Calibrate ``prior`` (its gravity, geometry, bodies; its parameters the prior) to a short
-    recording's ``samples`` with the friction ``terms`` (see the module docstring)."""
+    recording's ``samples`` with the friction ``terms`` (see the module docstring). The regressor is
+    taken piece by piece (per time block and joint, its Gram matrices: memory independent of the length)."""
+    from .frictions import _block_ids, _Grams
+
     s = samples.usable_only()
     if s.tau is None:
         raise ValueError("the samples have no efforts (tau): a calibration needs them")
@@ -107,15 +122,13 @@ def calibrate(prior: PSM, samples: Samples, terms: Sequence[str], *, folds: int 
     pi_prior = extended_parameters(prior, bp.extra)
     target = bp.beta(pi_prior)
     reg = ~friction_only(bp)
-    W = regressor_rows(prior, s, bp.extra)[:, bp.independent]
-    y = s.tau.reshape(-1)
-    cv = _ridge_cv(W, y, reg.astype(float), target, lambdas, folds)
+    ids = _block_ids(s.n, folds)
+    grams = _Grams.from_pieces(((W, s.tau[sl].reshape(-1), ids[sl])
+                                for sl, W in regressor_chunks(prior, s, bp.extra, bp.independent)), bp.rank, folds)
+    cv = _ridge_cv(grams, reg.astype(float), target, lambdas)
     lam = min(lambdas, key=lambda x: float(np.sum(cv[x])))
     # the ridge in data units: d_i = (W_bᵀ Λ² W_b)_ii of the whole short recording, with its WLS weights
-    b, *_ = np.linalg.lstsq(W, y, rcond=None)
-    sig = np.sqrt(np.mean((y - W @ b).reshape(-1, N_ACTUATED) ** 2, axis=0))
-    w = np.tile(1.0 / np.where(sig > 0, sig, 1.0), s.n)
-    A = (W * w[:, None]).T @ (W * w[:, None])
+    A, _ = _weighted(grams, np.ones(folds, dtype=bool))
     d = reg * np.diag(A)
     fit = identify(prior, s, method, terms, base=bp, prior=pi_prior, ridge=(lam, reg.astype(float), target))
     resolution = np.diag(np.linalg.solve(A + lam * np.diag(d), A))

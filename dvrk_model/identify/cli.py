@@ -36,7 +36,7 @@ from .prediction import predict, predict_samples, write_prediction
 from .processing import Processing, Samples, filter_signal, process, saturated_rows, stale_rows
 from .recordings import Recording, read_recording
 from .report import fit_summary, fit_table, plot_excitation, plot_fit, provenance, save_identified, write_report
-from .solvers import Fit, _sdp, identify, regressor_rows, regularization_scale, relative_errors
+from .solvers import Fit, _sdp, identify, joint_factors, regularization_scale, relative_errors
 
 PROG = "python -m dvrk_model.identify"
 #: calibrate's friction model unless told: the law ``fit --friction auto`` chooses on both shared
@@ -373,15 +373,16 @@ def _nearest_consistent(arm: PSM, train: Sequence[Samples], terms: Sequence[str]
         return identify(arm, train, "sdp", terms, base=fit.base)
     base = fit.base
     groups = [g.usable_only() for g in train]
-    W = np.vstack([regressor_rows(arm, g, base.extra)[:, base.independent] for g in groups])
-    y = np.concatenate([g.tau.reshape(-1) for g in groups])
-    params, _, st, desc = _sdp(arm, base, W, y, np.ones(len(y)), terms, PSEUDO_INERTIA_EPS, SDP_REGULARIZATION,
-                               extended_parameters(arm, base.extra), "CLARABEL",
-                               reg_scale=regularization_scale(arm, base, groups))
+    Rj = joint_factors(arm, groups, base)            # per joint the R factor of [W_b y]: no stacked regressor
+    S = np.vstack(Rj)
+    rows = N_ACTUATED * sum(g.n for g in groups)
+    params, _, st, desc = _sdp(arm, base, S[:, :-1], S[:, -1], np.ones(len(S)), terms, PSEUDO_INERTIA_EPS,
+                               SDP_REGULARIZATION, extended_parameters(arm, base.extra), "CLARABEL",
+                               reg_scale=regularization_scale(arm, base, groups), rows=rows)
     beta = base.beta(params)
-    errors = relative_errors(y.reshape(-1, N_ACTUATED), (W @ beta).reshape(-1, N_ACTUATED))
+    errors = np.sqrt(np.array([np.sum((R[:, :-1] @ beta - R[:, -1]) ** 2) / np.sum(R[:, -1] ** 2) for R in Rj]))
     return Fit("sdp", base, beta, np.full(base.rank, np.nan), params, np.full(N_ACTUATED, np.nan), errors,
-               float(np.linalg.cond(W)), base.rank, st, len(y) // N_ACTUATED, desc)
+               float(np.linalg.cond(S[:, :-1])), base.rank, st, rows // N_ACTUATED, desc)
 
 
 def _cmd_calibrate(args: argparse.Namespace, argv: Sequence[str] | None) -> int:

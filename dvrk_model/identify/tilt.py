@@ -13,7 +13,7 @@ covariance of the two angles with the linear parameters projected out.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -24,7 +24,7 @@ from ..model import N_ACTUATED
 from ..psm import PSM
 from .base import base_parameters, split_terms
 from .processing import Samples
-from .solvers import regressor_rows
+from .solvers import regressor_chunks
 
 __all__ = ["Tilt", "TILT_STEP", "fit_tilt", "gravity_from_tilt"]
 
@@ -76,21 +76,24 @@ class Tilt:
                 "beta_std_rad": float(self.std[1]), "g_dvrk": [float(x) for x in self.g_dvrk]}
 
 
-def _gravity_designs(arm: PSM, s: Samples, extra: Sequence[str]) -> tuple[np.ndarray, list[np.ndarray]]:
-    """(W at g0 = 0, [∂W/∂g0_i for i = 0, 1, 2]) over the samples (3 M, p_ext) each."""
+def _gravity_designs(arm: PSM, s: Samples, extra: Sequence[str], columns: Any = None
+                     ) -> Iterator[tuple[slice, np.ndarray, list[np.ndarray]]]:
+    """Piece by piece (:func:`~dvrk_model.identify.solvers.regressor_chunks`): (the samples' slice, W at
+    g0 = 0, [∂W/∂g0_i for i = 0, 1, 2]) over the piece's samples (3 m, k) each, restricted to ``columns``."""
     a0 = arm._replace(g0=np.zeros(3))
-    W0 = regressor_rows(a0, s, extra)
     # the static part at zero velocity and acceleration: through the same filter as the motion
     stat = replace(s, qbar_d=0 * s.qbar_d, qbar_dd=0 * s.qbar_dd,
                    states=None if s.states is None else (s.states[0], 0 * s.states[1], 0 * s.states[2]))
-    Z = regressor_rows(a0, stat, extra)
-    G = [regressor_rows(arm._replace(g0=e), stat, extra) - Z for e in np.eye(3)]
-    return W0, G
+    pieces = [regressor_chunks(a0, s, extra, columns), regressor_chunks(a0, stat, extra, columns),
+              *(regressor_chunks(arm._replace(g0=e), stat, extra, columns) for e in np.eye(3))]
+    for (sl, W0), (_, Z), *G in zip(*pieces):
+        yield sl, W0, [Gi - Z for _, Gi in G]
 
 
 def fit_tilt(arm: PSM, samples: Samples | Sequence[Samples], terms: Sequence[str]) -> Tilt:
     """The mounting tilt that best explains the data with the linear fit inside (module docstring).
-    ``arm``'s gravity magnitude is kept; its direction is the unknown."""
+    ``arm``'s gravity magnitude is kept; its direction is the unknown. The regressor is taken piece by
+    piece: per joint the cross-Grams of (W at g0 = 0, ∂W/∂g0_i) are what the search needs."""
     from scipy.optimize import minimize
 
     groups = [samples] if isinstance(samples, Samples) else list(samples)
@@ -98,24 +101,37 @@ def fit_tilt(arm: PSM, samples: Samples | Sequence[Samples], terms: Sequence[str
     g_mag = float(np.linalg.norm(arm.g0))
     _, extra = split_terms(terms)
     bp = base_parameters(arm, terms)
-    parts = [_gravity_designs(arm, g, extra) for g in groups]
-    W0 = np.vstack([p[0][:, bp.independent] for p in parts])
-    G = [np.vstack([p[1][i][:, bp.independent] for p in parts]) for i in range(3)]
-    y = np.concatenate([g.tau.reshape(-1) for g in groups])
+    r = bp.rank
+    Mj = np.zeros((N_ACTUATED, 4, 4, r, r))                           # per joint: cross-Grams of (W0, G0, G1, G2)
+    vj = np.zeros((N_ACTUATED, 4, r))
+    yyj = np.zeros(N_ACTUATED)
+    n_rows = 0
+    for g in groups:
+        for sl, W0, G in _gravity_designs(arm, g, extra, bp.independent):
+            y = g.tau[sl].reshape(-1)
+            n_rows += len(y)
+            for j in range(N_ACTUATED):
+                A = np.stack([B[j::N_ACTUATED] for B in (W0, *G)])      # (4, m, r)
+                Mj[j] += np.einsum("amr,bms->abrs", A, A)
+                vj[j] += np.einsum("amr,m->ar", A, y[j::N_ACTUATED])
+                yyj[j] += float(y[j::N_ACTUATED] @ y[j::N_ACTUATED])
 
     def coefficients(ab: np.ndarray) -> np.ndarray:
         return np.concatenate([[1.0], dvrk.g0_from_dvrk(gravity_from_tilt(ab[0], ab[1], g_mag))])
 
-    X = W0 + sum(c * Gi for c, Gi in zip(coefficients(np.zeros(2))[1:], G))
-    b, *_ = np.linalg.lstsq(X, y, rcond=None)
-    r = (y - X @ b).reshape(-1, N_ACTUATED)
-    sig = np.sqrt(np.mean(r**2, axis=0))
-    w = np.tile(1.0 / np.where(sig > 0, sig, 1.0), len(r))
-    blocks = [A * w[:, None] for A in (W0, *G)]
-    yw = y * w
-    M = np.array([[A.T @ B for B in blocks] for A in blocks])        # (4, 4, r, r) cross-Grams
-    v = np.array([A.T @ yw for A in blocks])                         # (4, r)
-    yy = float(yw @ yw)
+    c0 = coefficients(np.zeros(2))                                   # OLS at zero tilt: the noise level per joint
+    A0 = np.einsum("a,b,jabrs->rs", c0, c0, Mj)
+    b0 = np.einsum("a,jar->r", c0, vj)
+    dd = np.sqrt(np.maximum(np.diag(A0), 1e-300))
+    b, *_ = np.linalg.lstsq(A0 / dd[:, None] / dd[None, :], b0 / dd, rcond=1e-13)
+    b = b / dd
+    res = np.array([yyj[j] - 2 * b @ (c0 @ vj[j]) + b @ np.einsum("a,b,abrs->rs", c0, c0, Mj[j]) @ b
+                    for j in range(N_ACTUATED)])
+    sig = np.sqrt(np.maximum(res, 0.0) / (n_rows // N_ACTUATED))
+    w2 = 1.0 / np.where(sig > 0, sig, 1.0) ** 2
+    M = np.einsum("j,jabrs->abrs", w2, Mj)                           # (4, 4, r, r) weighted cross-Grams
+    v = np.einsum("j,jar->ar", w2, vj)                               # (4, r)
+    yy = float(w2 @ yyj)
     d = np.sqrt(np.maximum(np.einsum("aaii->i", M), 1e-300))
 
     def rss(ab: np.ndarray) -> float:
@@ -141,7 +157,7 @@ def fit_tilt(arm: PSM, samples: Samples | Sequence[Samples], terms: Sequence[str
             ei, ej = np.eye(2)[i] * h, np.eye(2)[j] * h
             H[i, j] = (rss(ab + ei + ej) - rss(ab + ei - ej) - rss(ab - ei + ej) + rss(ab - ei - ej)) / (4 * h * h)
     kappa = float(np.mean([g.noise_bandwidth for g in groups]))
-    dof = len(y) - bp.rank - 2
+    dof = n_rows - bp.rank - 2
     s2 = f0 / dof / kappa
     try:
         cov = 2 * s2 * np.linalg.inv(H)
