@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from dvrk_model import PSM, dvrk, friction
+from dvrk_model._io import atomic_write_text
 from dvrk_model import identify as idf
 from dvrk_model.links import default_links
 from dvrk_model.psm import ACTUATION_TERMS, Actuation
@@ -265,7 +266,7 @@ def main(argv: list[str] | None = None) -> int:
         text = "\n".join(targets(args.data, args.targets, quiet=args.quiet))
         print(text)
         if args.output:
-            Path(args.output).write_text(text + "\n", encoding="utf-8")
+            atomic_write_text(args.output, text + "\n")
         return 0
     rec = idf.read_recording(args.data, "wpi")
     n_fits = len(PROCESSING) * 2 * len(FRICTION) * len(idf.METHODS)
@@ -280,7 +281,7 @@ def main(argv: list[str] | None = None) -> int:
     text = "\n".join(out)
     print(text)
     if args.output:
-        Path(args.output).write_text(text + "\n", encoding="utf-8")
+        atomic_write_text(args.output, text + "\n")
     return 0
 
 
