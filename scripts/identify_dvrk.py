@@ -247,6 +247,10 @@ def targets(psm1: str | None, psm2: str | None, folds: int = 5, quiet: bool = Fa
         bar.update()
         lines += [f"first arm ({Path(psm1).name}): default fit without the last period (friction {model}), that period: "
                   f"e = {fmt(_score(fitted, s, last))}   (target ≤ 0.029 | 0.111 | 0.127)"]
+        from dvrk_model.identify.tilt import fit_tilt
+
+        for m in ("classic", model):
+            lines.append(f"  tilt with the {m} law (whole recording): {fit_tilt(arm0, s, friction.model_terms(m)).describe()}")
     bar.close()
     return lines
 
