@@ -222,10 +222,11 @@ class Actuation:
             if t.dissipative:
                 b = t.basis(qbar_d, qbar_d)
                 out = out + self._c[t.name] * (np.abs(qbar_d) if t.basis is _sign else b * qbar_d)
+        out = np.sum(out, axis=-1) if np.ndim(out) else out * 0.0 + np.zeros(np.shape(qbar_d)[:-1])
         vel = {t: c for t, c in self._extra.items() if t in _friction.VELOCITY_LAW}
         if vel:                   # the velocity-only extra terms (dissipative as a whole law, checked at construction)
-            out = out + _friction.extra_dissipation(vel, np.zeros_like(qbar_d), qbar_d)
-        return np.sum(out, axis=-1)
+            out = out + _friction.extra_dissipation(vel, np.zeros_like(qbar_d), qbar_d)   # already summed over joints
+        return out
 
 
 def actuation_regressor(qbar_d: np.ndarray, qbar_dd: np.ndarray) -> np.ndarray:

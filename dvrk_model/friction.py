@@ -46,7 +46,7 @@ import numpy as np
 
 __all__ = ["BASIC_TERMS", "DISSIPATIVE", "EXTRA_TERMS", "MODELS", "SMOOTH_SCALE", "STRIBECK_SCALE", "TERMS",
            "DEFAULT_MODEL", "basis", "columns", "extra_dissipation", "extra_forces", "model_terms", "not_carried",
-           "not_carried_note"]
+           "not_carried_note", "position_coulomb_power", "position_work"]
 
 #: The package's four actuation terms (the layout of ``PSM.parameters``), in that order.
 BASIC_TERMS = ("coulomb", "viscous", "offset", "armature")
@@ -194,6 +194,33 @@ def not_carried_note(fmt: str, extra: Mapping[str, Any], carried: Sequence[str] 
         return ""
     vals = "; ".join(f"{t} ({', '.join(f'{float(x):.6g}' for x in np.asarray(extra[t], dtype=float))})" for t in left)
     return f"{fmt} cannot carry the extra friction terms {', '.join(left)}: left out: {vals}"
+
+
+#: The conservative position terms: φ = q̄^k, whose work from q̄₀ to q̄ is c (q̄^{k+1} − q̄₀^{k+1}) / (k + 1).
+POSITION_POWERS = {"spring": 1, "spring_quadratic": 2, "spring_cubic": 3, "spring_quartic": 4}
+#: The position-dependent Coulomb terms: φ = q̄^k sign(q̄̇), power c q̄^k |q̄̇| (not of one sign).
+POSITION_COULOMB = {"coulomb_position": 1, "coulomb_quadratic": 2}
+
+
+def position_work(extra: Mapping[str, Any], qbar: Any, qbar0: Any) -> np.ndarray:
+    """Work [J] (...,) done against the conservative position terms of ``extra`` from ``qbar0`` to ``qbar``
+    (each (..., 3)): ``Σ_j Σ_t c_t,j (q̄_j^{k+1} − q̄0_j^{k+1}) / (k + 1)`` (the energy balance of a simulation)."""
+    q, q0 = np.asarray(qbar, dtype=float), np.asarray(qbar0, dtype=float)
+    out = np.zeros(np.broadcast_shapes(q.shape, q0.shape))
+    for t, k in POSITION_POWERS.items():
+        if t in extra:
+            out = out + np.asarray(extra[t], dtype=float) * (q ** (k + 1) - q0 ** (k + 1)) / (k + 1)
+    return np.sum(out, axis=-1)
+
+
+def position_coulomb_power(extra: Mapping[str, Any], qbar: Any, qbar_d: Any) -> np.ndarray:
+    """Power [W] (...,) the position-dependent Coulomb terms of ``extra`` take out: ``Σ c q̄^k |q̄̇|``."""
+    q, v = np.asarray(qbar, dtype=float), np.asarray(qbar_d, dtype=float)
+    out = np.zeros(np.broadcast_shapes(q.shape, v.shape))
+    for t, k in POSITION_COULOMB.items():
+        if t in extra:
+            out = out + np.asarray(extra[t], dtype=float) * q ** k * np.abs(v)
+    return np.sum(out, axis=-1)
 
 
 def _check(extra: Mapping[str, Any]) -> None:

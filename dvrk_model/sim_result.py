@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from . import friction as _friction
 from ._validate import as_float_array
 from .model import EFFORT_UNITS, N_ACTUATED, UNITS
 from .psm import PSM, JointLimits
@@ -62,14 +63,26 @@ class LimitViolation:
                 + (" (sampled)" if self.located == "samples" else ""))
 
 
+
+def position_work(psm: Any, q: np.ndarray) -> np.ndarray:
+    """(M,) ``f_oᵀ (q̄ − q̄(0))`` plus the work against the conservative extra position terms
+    (:func:`dvrk_model.friction.position_work`) along the sampled ``q`` (M, 3)."""
+    out = (q - q[0]) @ psm.actuation.offset
+    if psm.actuation.extra:
+        out = out + _friction.position_work(psm.actuation.extra, q, q[0])
+    return out
+
+
 @dataclass(frozen=True, eq=False)
 class SimulationResult:
     """Samples of a simulation. Shapes: ``t`` (M,); ``qbar``, ``qbar_d``, ``tau``, ``reference``
     (M, N_ACTUATED); ``kinetic``, ``potential``, ``work``, ``dissipated``, ``offset_work`` (M,) in J.
 
     ``work`` is ``W(t) = ∫ τ̄ᵀ q̄̇ dt`` and ``dissipated`` ``D(t) = ∫ PSM.dissipated_power(q̄̇) dt``
-    (both integrated with the state by :func:`simulate`); ``offset_work`` is
-    ``f_oᵀ (q̄(t) − q̄(0))``, the work against the constant friction offsets. ``reference`` is
+    (both integrated with the state by :func:`simulate`; with the power of the position-dependent
+    Coulomb terms of ``Actuation.extra``); ``offset_work`` is ``f_oᵀ (q̄(t) − q̄(0))``, the work against
+    the constant friction offsets, plus that against the conservative position terms of
+    ``Actuation.extra`` (:func:`position_work`). ``reference`` is
     None for controllers without one. ``g0`` and ``limits`` are the plant's; ``transitions``
     counts the Coulomb events (velocity reversals, sticking, breakaway; see the module docstring).
     """
@@ -244,7 +257,8 @@ def result_from_samples(psm: PSM, controller: Callable[[float, np.ndarray, np.nd
         return np.concatenate([[0.0], np.cumsum(0.5 * (p[1:] + p[:-1]) * np.diff(t))])
 
     W = trapezoid(np.einsum("ij,ij->i", tau, qd)) if work is None else as_float_array("work", work, (t.size,))
-    D = (trapezoid(np.asarray(psm.dissipated_power(qd))) if dissipated is None
+    D = (trapezoid(np.asarray(psm.dissipated_power(qd)) + _friction.position_coulomb_power(psm.actuation.extra, q, qd))
+         if dissipated is None
          else as_float_array("dissipated", dissipated, (t.size,)))
     ref_fn = getattr(controller, "reference", None)
     ref = None if ref_fn is None else ref_fn(t)
@@ -255,7 +269,7 @@ def result_from_samples(psm: PSM, controller: Callable[[float, np.ndarray, np.nd
     violations.sort(key=lambda v: (v.t_start, v.joint))
     return SimulationResult(
         t=t, qbar=q, qbar_d=qd, tau=tau, kinetic=psm.kinetic_energy(q, qd), potential=psm.potential_energy(q),
-        work=W, dissipated=D, offset_work=(q - q[0]) @ psm.actuation.offset, reference=ref,
+        work=W, dissipated=D, offset_work=position_work(psm, q), reference=ref,
         violations=tuple(violations), controller=getattr(controller, "name", type(controller).__name__),
         backend=backend, method=method, rtol=rtol, atol=atol, nfev=int(nfev), wall_time=float(wall_time),
         success=bool(success), message=message, g0=np.array(psm.g0, dtype=float), limits=psm.limits,

@@ -616,3 +616,38 @@ def test_committed_simulation_plot_is_what_the_documented_command_draws(tmp_path
     changed = np.mean(np.any(np.abs(a[top:] - b[top:]) > 0.02, axis=-1))      # fraction of pixels that differ
     assert changed < 1e-4, (f"{changed:.2%} of the pixels differ: docs/simulation.png is stale; "
                             "regenerate it with the README command")
+
+
+# ---- the extra friction terms (dvrk_model.friction): the plant, its steps at zero velocity, the balance -----
+EXTRA = {"coulomb_smooth": [0.02, 0.03, 0.2], "stribeck": [0.01, 0.01, 0.1], "spring": [0.3, -0.2, 4.0],
+         "spring_quartic": [0.1, 0.2, 50.0], "coulomb_position": [0.02, 0.03, 0.5],
+         "coulomb_quadratic": [0.05, 0.02, 3.0]}
+
+
+def test_power_balance_with_every_kind_of_extra_friction_term():
+    """PD control of an arm with smooth and stepped velocity terms, springs and position-dependent Coulomb:
+    the balance by hand — D from the velocity law plus ∫ Σ c q̄^k |q̄̇| dt of the position-Coulomb terms (the
+    trapezoid rule on the samples), the work against the springs c q̄^{k+1}/(k+1) in closed form."""
+    arm = _arm("dvrk", wide=True, actuation=FRICTION.replace(extra=EXTRA))
+    ctrl = PDGravity(arm, [0.3, -0.2, 0.12], kp=[2, 2, 40], kd=[0.05, 0.05, 0.5])
+    r = simulate(arm, ctrl, [0.0, 0.1, 0.05], [0.8, -0.5, 0.3], 1.3, **TIGHT, progress=False)
+    assert r.success and r.transitions >= 3, r.message
+    q, v = r.qbar, r.qbar_d
+    smooth = np.sum(v * (np.array(EXTRA["coulomb_smooth"]) * np.tanh(v / np.array([0.02, 0.02, 0.005]))
+                         + np.array(EXTRA["stribeck"]) * np.sign(v) * np.exp(-(v / np.array([0.05, 0.05, 0.01])) ** 2)),
+                    axis=1)
+    basic = np.sum(np.abs(v) * FRICTION.coulomb + v * v * FRICTION.viscous, axis=1)
+    assert_close(arm.dissipated_power(v), basic + smooth, atol=EXACT, what="dissipated power (each term once)")
+    pos = np.sum(np.abs(v) * (np.array(EXTRA["coulomb_position"]) * q + np.array(EXTRA["coulomb_quadratic"]) * q**2), axis=1)
+    D = _trapezoid(r.t, basic + smooth + pos)
+    springs = np.sum(np.array(EXTRA["spring"]) * (q**2 - q[0] ** 2) / 2
+                     + np.array(EXTRA["spring_quartic"]) * (q**5 - q[0] ** 5) / 5, axis=1)
+    E = arm.kinetic_energy(q, v) + arm.potential_energy(q)
+    residual = E - E[0] - r.work + D + (q - q[0]) @ FRICTION.offset + springs
+    assert_close(residual, np.zeros_like(E), atol=TRAPEZOID_BALANCE * r.energy_scale, what="balance by hand")
+    assert r.relative_energy_drift < COULOMB_REL                           # the simulator's own, integrated
+    assert np.abs(E - E[0] - r.work + D + (q - q[0]) @ FRICTION.offset).max() > 10 * TRAPEZOID_BALANCE * r.energy_scale
+
+
+#: the balance by hand integrates D by the trapezoid rule on the samples (second order; measured ~1e-5)
+TRAPEZOID_BALANCE = 1e-3

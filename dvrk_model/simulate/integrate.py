@@ -15,7 +15,7 @@ from .._limits import check_limit, limit_value
 from .._validate import as_finite_scalar, as_float_array
 from ..model import N_ACTUATED, UNITS
 from ..psm import PSM
-from ..sim_result import LimitViolation, SimulationResult, _bounds, _effort_violations, _sampled_violations
+from ..sim_result import LimitViolation, SimulationResult, _bounds, _effort_violations, _sampled_violations, position_work
 from .common import BACKENDS, _D, MAX_TRANSITIONS, METHODS, N, _ONE_SIDED, _Q, STICK_TOL, _V, _W
 from .backends import Dynamics, dynamics_backend, _mujoco_simulator, _zeros
 
@@ -83,11 +83,28 @@ class _ClosedLoop:
 
     def __init__(self, psm: PSM, dyn: Any, control: Callable[[float, np.ndarray, np.ndarray], np.ndarray]) -> None:
         self.dyn, self.control = dyn, control
+        from .. import friction as _friction
+
         self.coulomb = np.array(psm.actuation.coulomb, dtype=float)
-        self.sticky = tuple(int(j) for j in np.flatnonzero(self.coulomb > 0))
+        # the extra terms with a step at q̄̇_j = 0 (stribeck: c; coulomb_position, coulomb_quadratic: c q̄^k)
+        ex = psm.actuation.extra
+        self._jump_terms = [(np.asarray(ex[t], dtype=float), 0) for t in ("stribeck",) if t in ex] + [
+            (np.asarray(ex[t], dtype=float), k) for t, k in _friction.POSITION_COULOMB.items() if t in ex]
+        steps = self.coulomb > 0
+        for c, _ in self._jump_terms:
+            steps = steps | (c != 0)
+        self.sticky = tuple(int(j) for j in np.flatnonzero(steps))
         self.sides: dict[int, float] = {}
         self.evaluations = 0
         self._cache: dict[tuple, tuple] = {}
+
+    def jump(self, q: np.ndarray) -> np.ndarray:
+        """(3,) the step of each joint's friction force at q̄̇_j = 0 (its value at 0⁺): ``f_c`` plus the extra
+        terms with a step (``stribeck``, ``coulomb_position`` and ``coulomb_quadratic`` at q̄)."""
+        out = self.coulomb
+        for c, k in self._jump_terms:
+            out = out + c * q ** k
+        return out
 
     def accel(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(q̄̈, τ̄)`` of the unconstrained closed loop (continued past zero for :attr:`sides`)."""
@@ -97,7 +114,7 @@ class _ClosedLoop:
                 if push is None:
                     seen, push = qd.copy(), np.zeros(N_ACTUATED)
                 seen[j] = side * _ONE_SIDED
-                push[j] = self.coulomb[j] * (np.sign(qd[j]) - side)
+                push[j] = self.jump(q)[j] * (np.sign(qd[j]) - side)
         tau = self.control(t, q, seen)
         qdd = np.asarray(self.dyn.forward_dynamics(q, qd, tau if push is None else tau + push), dtype=float)
         self.evaluations += 1
@@ -105,9 +122,12 @@ class _ClosedLoop:
             raise FloatingPointError(f"forward dynamics gave non-finite accelerations {qdd} at t = {t:g} s, q̄ = {q}")
         return qdd, tau
 
-    def excess_dissipation(self, qd: np.ndarray) -> float:
+    def excess_dissipation(self, q: np.ndarray, qd: np.ndarray) -> float:
         """Friction power of the continuation minus :meth:`PSM.dissipated_power` (zero before a zero)."""
-        return float(sum(self.coulomb[j] * (side * qd[j] - abs(qd[j])) for j, side in self.sides.items()))
+        if not self.sides:
+            return 0.0
+        f = self.jump(q)
+        return float(sum(f[j] * (side * qd[j] - abs(qd[j])) for j, side in self.sides.items()))
 
     def _one_sided(self, t: float, q: np.ndarray, qd: np.ndarray, j: int, side: float,
                    held: Sequence[int]) -> np.ndarray:
@@ -347,6 +367,12 @@ def _segment(loop: "_ClosedLoop", psm: PSM, bounds: list[tuple[int, str, float]]
     The state is ``(q̄, q̄̇, W, D)``; events: the position limits, each moving sticky joint's stop and each
     held joint's breakaway (terminal)."""
 
+    from .. import friction as _friction
+
+    extra = {t: c for t, c in psm.actuation.extra.items() if t in _friction.POSITION_COULOMB}
+    extra_power = ((lambda q, qd: float(_friction.position_coulomb_power(extra, q, qd))) if extra
+                   else (lambda q, qd: 0.0))
+
     def rhs(t: float, y: np.ndarray) -> np.ndarray:
         q, qd = y[_Q], y[_V].copy()
         if held:
@@ -355,7 +381,7 @@ def _segment(loop: "_ClosedLoop", psm: PSM, bounds: list[tuple[int, str, float]]
         else:
             qdd, tau = loop.accel(t, q, qd)
         on_time(t)
-        power = float(psm.dissipated_power(qd)) + loop.excess_dissipation(qd)
+        power = float(psm.dissipated_power(qd)) + loop.excess_dissipation(q, qd) + extra_power(q, qd)
         return np.concatenate([qd, qdd, [tau @ qd, power]])
 
     events: list[Callable] = [lambda t, y, j=j, lim=lim: y[j] - lim for j, _, lim in bounds]
@@ -469,7 +495,7 @@ def _sampled_result(psm: PSM, controller: Any, loop: "_ClosedLoop", run: _Run, s
     violations.sort(key=lambda v: (v.t_start, v.joint))
     return SimulationResult(
         t=t, qbar=q, qbar_d=qd, tau=tau, kinetic=psm.kinetic_energy(q, qd), potential=psm.potential_energy(q),
-        work=y[:, _W], dissipated=y[:, _D], offset_work=(q - q[0]) @ psm.actuation.offset, reference=ref,
+        work=y[:, _W], dissipated=y[:, _D], offset_work=position_work(psm, q), reference=ref,
         violations=tuple(violations), controller=getattr(controller, "name", type(controller).__name__),
         backend=backend, method=method, rtol=rtol, atol=atol, nfev=loop.evaluations, wall_time=wall_time,
         success=run.status == 0, message=run.message, g0=np.array(psm.g0, dtype=float), limits=psm.limits,
