@@ -34,6 +34,11 @@ LAWS = {
     "asymmetric": ({"coulomb": np.zeros(3)},
                    {"coulomb_smooth": [0.05, 0.07, 0.4], "viscous_positive": [0.15, 0.2, 1.0],
                     "drag": [0.03, 0.06, 0.8], "spring": [0.2, -0.1, 1.5]}),
+    "polynomial": ({"coulomb": np.zeros(3)},
+                   {"coulomb_smooth": [0.05, 0.07, 0.4], "viscous_positive": [0.15, 0.2, 1.0],
+                    "drag": [0.03, 0.06, 0.8], "spring": [0.2, -0.1, 1.5], "spring_quadratic": [0.1, 0.2, -20.0],
+                    "coulomb_position": [0.02, 0.03, 0.5], "spring_cubic": [0.3, 0.2, -200.0],
+                    "spring_quartic": [0.1, -1.0, 1200.0], "coulomb_quadratic": [0.05, 0.1, 10.0]}),
 }
 
 
@@ -122,7 +127,7 @@ def test_auto_picks_the_simulated_rich_law():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("law", ["classic", "asymmetric"])
+@pytest.mark.parametrize("law", ["classic", "asymmetric", "polynomial"])
 def test_auto_picks_the_simulated_law(law):
     choice = idf.choose_friction(truth_arm(), _samples(law_arm(law)))
     assert choice.model == law, choice.table()
