@@ -37,7 +37,9 @@ Coulomb friction
 ----------------
 ``sign(q̄̇_j)`` makes the right-hand side discontinuous on ``q̄̇_j = 0``; an explicit integrator
 stepping across it loses its order, and where the motion should stick it rejects step after
-step and stalls. So the integrator does not step across it. For every joint with ``f_c > 0``
+step and stalls. So the integrator does not step across it. For every joint with ``f_c > 0`` (or
+with an extra friction term that steps at zero velocity, ``stribeck``, ``coulomb_position``,
+``coulomb_quadratic``: the step is then ``f_c + c_St + c_1 q̄ + c_2 q̄²`` at the joint's position)
 a terminal event stops the solver where ``q̄̇_j`` reaches zero and the motion restarts there,
 so each smooth piece is integrated at the method's full order. Inside the step that crosses
 zero (before the event truncates it) the field is continued smoothly: the plant keeps the
