@@ -403,3 +403,23 @@ def test_identify_memory_per_sample_is_bounded():
     small, large = _peak_bytes(20_000), _peak_bytes(60_000)
     per_sample = (large - small) / 40_000
     assert per_sample < BYTES_PER_SAMPLE_MAX, f"{per_sample:.0f} bytes per sample (peaks {small}, {large})"
+
+
+def test_readme_identification_figures_are_the_scripts_output():
+    """README's table of the shared recordings quotes docs/identification_targets.txt, which
+    `scripts/identify_dvrk.py --targets … -o docs/identification_targets.txt` writes."""
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    out = (root / "docs" / "identification_targets.txt").read_text(encoding="utf-8")
+    readme = (root / "README.md").read_text(encoding="utf-8")
+    triple = r"(\d\.\d{3}) \| (\d\.\d{3}) \| (\d\.\d{3})"
+    median = re.search(r"median over blocks e = " + triple, out).groups()
+    cal = re.search(r"calibrated e = " + triple + r"; PSM\(\) e = " + triple, out).groups()
+    first = re.search(r"that period: e = " + triple, out).groups()
+    rows = {"`fit` on 4 of 5 time blocks": median, "`calibrate` on its first 10 s": cal[:3],
+            "`PSM()` itself": cal[3:], "first arm `one_results.csv`": first}
+    for what, nums in rows.items():
+        line = next(ln for ln in readme.splitlines() if ln.startswith("|") and what in ln)
+        assert " | ".join(nums) in line, (what, nums, line)
