@@ -423,3 +423,12 @@ def test_readme_identification_figures_are_the_scripts_output():
     for what, nums in rows.items():
         line = next(ln for ln in readme.splitlines() if ln.startswith("|") and what in ln)
         assert " | ".join(nums) in line, (what, nums, line)
+
+
+def test_recording_samples_limit_is_one_named_line(tmp_path, monkeypatch):
+    p = tmp_path / "r.csv"
+    p.write_text("\n".join(",".join(["0.1"] * 9) for _ in range(20)) + "\n")
+    monkeypatch.setenv("DVRK_MODEL_MAX_RECORDING_SAMPLES", "10")
+    with pytest.raises(ValueError, match=r"^the samples of .*r\.csv = 20 exceeds the limit of 10 \(samples \(rows\) of a "
+                                         r"recording read.*DVRK_MODEL_MAX_RECORDING_SAMPLES to raise it$"):
+        idf.read_recording(p)
