@@ -346,7 +346,8 @@ def test_one_still_joint_is_named(arm, noisy, base):
 
 def test_poor_excitation_warns(arm, base):
     rec, *_ = simulate(arm, noise=True, seed=SEED + 7)
-    # pitch shrunk to 10 % of its excursion about its mean: cond 3.7e6 (26 base parameters still identifiable)
+    # pitch shrunk to 10 % of its excursion about its mean: cond 1.8e6 with unit-norm columns (26 base parameters
+    # still identifiable)
     q, qd = rec.q.copy(), rec.qd.copy()
     mean = q[:, 1].mean()
     q[:, 1], qd[:, 1] = mean + 0.1 * (q[:, 1] - mean), 0.1 * qd[:, 1]

@@ -163,8 +163,8 @@ def _check_excitation(arm: PSM, qbar: np.ndarray, Wb: np.ndarray, base: BasePara
                          f"{base.rank} base parameters (unidentifiable, e.g. {'; '.join(worst)})")
     cond = float(s[0] / s[-1])
     if cond > COND_WARN:
-        _warn(f"the base regressor of the data is badly conditioned (cond {cond:.3g} > {COND_WARN:g}, columns scaled "
-              "to unit norm): the base parameters are poorly determined; use a richer excitation")
+        _warn(f"the base regressor of the data is badly conditioned (cond {cond:.3g} > {COND_WARN:g}) with its columns "
+              "scaled to unit norm: the base parameters are poorly determined; use a richer excitation")
     return rank, float(np.linalg.cond(Wb))
 
 
