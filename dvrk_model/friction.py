@@ -46,7 +46,7 @@ import numpy as np
 
 __all__ = ["BASIC_TERMS", "DISSIPATIVE", "EXTRA_TERMS", "MODELS", "SMOOTH_SCALE", "STRIBECK_SCALE", "TERMS",
            "DEFAULT_MODEL", "basis", "columns", "extra_dissipation", "extra_forces", "model_terms", "not_carried",
-           "not_carried_note", "position_coulomb_power", "position_work"]
+           "not_carried_note", "position_coulomb_power", "position_work", "JOINTS", "joint_model", "joint_terms"]
 
 #: The package's four actuation terms (the layout of ``PSM.parameters``), in that order.
 BASIC_TERMS = ("coulomb", "viscous", "offset", "armature")
@@ -90,20 +90,63 @@ MODELS: dict[str, tuple[str, ...]] = {
 DEFAULT_MODEL = "auto"
 
 
+#: The joints' names as friction terms qualify them (``"pitch.spring_cubic"``: that term on pitch only).
+JOINTS = ("yaw", "pitch", "insertion")
+
+
 def model_terms(model: str | Sequence[str]) -> tuple[str, ...]:
-    """The terms (in :data:`TERMS` order) of a model name of :data:`MODELS`, or of a sequence / a
-    comma-separated string of term names ('none' or '' for no friction terms)."""
+    """The terms (in :data:`TERMS` order) of a model name of :data:`MODELS`, of a sequence / a
+    comma-separated string of term names ('none' or '' for no friction terms), or of one model per joint
+    ``"YAW/PITCH/INSERTION"`` (e.g. ``"position/polynomial/polynomial"``; :func:`joint_model`). A term may
+    be qualified by a joint (``"pitch.spring_cubic"``): it is then that joint's only."""
+    if isinstance(model, str) and "/" in model:
+        parts = [m.strip() for m in model.split("/")]
+        if len(parts) != len(JOINTS) or any(m not in MODELS for m in parts):
+            raise ValueError(f"friction model per joint must be {'/'.join(JOINTS)} with each one of {', '.join(MODELS)}; "
+                             f"got {model!r}")
+        return joint_model(parts)
     if isinstance(model, str):
         if model in MODELS:
             return MODELS[model]
         names = [] if model.strip() in ("", "none") else [t.strip() for t in model.split(",")]
     else:
         names = list(model)
-    bad = [t for t in names if t not in TERMS]
+
+    def known(t: str) -> bool:
+        if t in TERMS:
+            return True
+        j, _, term = t.partition(".")
+        return j in JOINTS and term in TERMS
+
+    bad = [t for t in names if not known(t)]
     if bad or len(set(names)) != len(names):
-        raise ValueError(f"friction model must be one of {', '.join(MODELS)} or a comma-separated list of distinct "
-                         f"terms of {', '.join(TERMS)}; got {model!r}")
-    return tuple(t for t in TERMS if t in names)
+        raise ValueError(f"friction model must be one of {', '.join(MODELS)}, one per joint (YAW/PITCH/INSERTION), or a "
+                         f"comma-separated list of distinct terms of {', '.join(TERMS)} (an extra term may be qualified by "
+                         f"a joint, e.g. pitch.drag); got {model!r}")
+    plain = [t for t in TERMS if t in names]
+    qualified = [f"{j}.{t}" for t in TERMS for j in JOINTS if f"{j}.{t}" in names and t not in names]
+    return tuple(plain) + tuple(qualified)
+
+
+def joint_model(models: Sequence[str]) -> tuple[str, ...]:
+    """The terms of one model of :data:`MODELS` per joint (yaw, pitch, insertion): a term every joint has is
+    plain, a term some joints have is qualified by each of them (``"pitch.spring_cubic"``, ``"yaw.coulomb"``)."""
+    sets = [set(MODELS[m]) for m in models]
+    plain = [t for t in TERMS if all(t in s_ for s_ in sets)]
+    qualified = [f"{j}.{t}" for t in TERMS for j, s_ in zip(JOINTS, sets) if t in s_ and t not in plain]
+    return tuple(plain) + tuple(qualified)
+
+
+def joint_terms(terms: Sequence[str], joint: int) -> tuple[str, ...]:
+    """The terms joint ``joint`` has among ``terms`` (plain ones and those qualified by it), unqualified."""
+    out = []
+    for t in terms:
+        j, dot, term = t.partition(".")
+        if not dot:
+            out.append(t)
+        elif j == JOINTS[joint]:
+            out.append(term)
+    return tuple(t for t in TERMS if t in out)
 
 
 def basis(term: str, qbar: Any, qbar_d: Any, qbar_dd: Any) -> np.ndarray:

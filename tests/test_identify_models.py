@@ -432,3 +432,32 @@ def test_recording_samples_limit_is_one_named_line(tmp_path, monkeypatch):
     with pytest.raises(ValueError, match=r"^the samples of .*r\.csv = 20 exceeds the limit of 10 \(samples \(rows\) of a "
                                          r"recording read.*DVRK_MODEL_MAX_RECORDING_SAMPLES to raise it$"):
         idf.read_recording(p)
+
+
+# ---- one friction model per joint ----------------------------------------------------------------------
+def test_joint_models_parse_and_select_their_columns():
+    t = friction.model_terms("classic/rich/rich")
+    assert "viscous" in t and "yaw.coulomb" in t and "pitch.drag" in t and "drag" not in t and "yaw.drag" not in t
+    assert set(friction.joint_terms(t, 0)) == set(friction.MODELS["classic"])
+    assert set(friction.joint_terms(t, 2)) == set(friction.MODELS["rich"])
+    cols = idf.parameter_columns(truth_arm(), t)
+    names = np.array(idf.extended_names(truth_arm(), ("coulomb_smooth", "drag", "spring")))[cols]
+    assert "yaw.coulomb" in names and "pitch.coulomb" not in names and "yaw.drag" not in names and "insertion.drag" in names
+    for bad in ("classic/rich", "classic/rich/wobble", "elbow.drag"):
+        with pytest.raises(ValueError, match="friction model"):
+            friction.model_terms(bad)
+
+
+def test_auto_picks_one_model_per_joint_and_the_sdp_holds_the_others_at_zero():
+    a0 = truth_arm()
+    act = a0.actuation.replace(coulomb=[0.08, 0.0, 0.0],
+                               extra={"coulomb_smooth": [0.0, 0.07, 0.4], "drag": [0.0, 0.06, 0.8], "spring": [0.0, -0.1, 1.5]})
+    s = _samples(a0._replace(actuation=act))
+    choice = idf.choose_friction(a0, s, ["classic", "rich"])
+    assert choice.model == "classic/rich/rich", choice.table()
+    fit = idf.identify(a0, s, "sdp", choice.terms)
+    arm = fit.arm(a0)
+    assert arm.actuation.coulomb[1] == 0 and arm.actuation.coulomb[2] == 0
+    for t in ("coulomb_smooth", "drag", "spring"):
+        assert arm.actuation.extra[t][0] == 0, t
+    assert_close(arm.actuation.extra["spring"][1:], [-0.1, 1.5], rtol=0.2, what="pitch and insertion springs")

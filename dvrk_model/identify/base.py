@@ -78,7 +78,8 @@ def split_terms(terms: Sequence[str]) -> tuple[tuple[str, ...], tuple[str, ...]]
     """``terms`` (names of :data:`dvrk_model.friction.TERMS`) → (the package's actuation terms among them,
     the extra friction terms among them), each in :data:`~dvrk_model.friction.TERMS` order."""
     terms = friction.model_terms(list(terms))
-    return (tuple(t for t in ACTUATION_TERMS if t in terms), tuple(t for t in friction.EXTRA_TERMS if t in terms))
+    names = {t.partition(".")[2] or t for t in terms}          # joint-qualified terms count (some joint has them)
+    return (tuple(t for t in ACTUATION_TERMS if t in names), tuple(t for t in friction.EXTRA_TERMS if t in names))
 
 
 def extended_names(arm: PSM, extra: Sequence[str] = ()) -> tuple[str, ...]:
@@ -116,12 +117,16 @@ def with_extended(arm: PSM, parameters: Any, extra: Sequence[str] = ()) -> PSM:
 
 def parameter_columns(arm: PSM, terms: Sequence[str] = ACTUATION_TERMS) -> np.ndarray:
     """Indices into the extended parameter vector (:func:`extended_names`) of the bodies' parameters,
-    the package's actuation ``terms`` and the extra friction terms among ``terms`` of every joint."""
+    the package's actuation ``terms`` and the extra friction terms among ``terms`` of every joint (a
+    joint-qualified term, ``"pitch.spring_cubic"``, of that joint only)."""
     basic, extra = split_terms(terms)
     nb = N_BODY_PARAMETERS * arm.n
-    cols = [nb + len(ACTUATION_TERMS) * j + ACTUATION_TERMS.index(t) for j in range(N_ACTUATED) for t in basic]
+    own = [friction.joint_terms(friction.model_terms(list(terms)), j) for j in range(N_ACTUATED)]
+    cols = [nb + len(ACTUATION_TERMS) * j + ACTUATION_TERMS.index(t) for j in range(N_ACTUATED) for t in basic
+            if t in own[j]]
     p = len(arm.parameters)
-    return np.array(list(range(nb)) + sorted(cols) + list(range(p, p + N_ACTUATED * len(extra))), dtype=int)
+    ex = [p + len(extra) * j + k for j in range(N_ACTUATED) for k, t in enumerate(extra) if t in own[j]]
+    return np.array(list(range(nb)) + sorted(cols) + ex, dtype=int)
 
 
 def base_parameters(arm: PSM, terms: Sequence[str] = ACTUATION_TERMS, *, n_states: int = BASE_STATES,

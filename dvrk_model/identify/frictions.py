@@ -6,7 +6,10 @@ candidate of :data:`dvrk_model.friction.MODELS` (or those given) by WLS on all b
 contiguous time blocks of each recording and scores the left-out block with the relative error per
 joint ``e_j = ‖τ_j − τ̂_j‖ / ‖τ_j‖`` (stale and saturated samples left out); the model with the
 smallest mean held-out error summed over the joints wins (the one with the fewest terms among
-those within :data:`AUTO_TOLERANCE` of it). The regressor is computed once for the
+those within :data:`AUTO_TOLERANCE` of it). Each joint's own best model (the simplest within
+:data:`AUTO_TOLERANCE` of its best e_j) is a candidate too when the joints differ (``"YAW/PITCH/INSERTION"``,
+e.g. ``position/polynomial/polynomial``): a high-order position polynomial on a joint that gains nothing
+from it (yaw on the second arm) extrapolates badly outside the recorded range. The regressor is computed once for the
 union of the candidates' terms; each candidate takes its base-parameter columns from it.
 """
 
@@ -54,11 +57,12 @@ class FrictionChoice:
 
     def table(self) -> str:
         """One line per candidate: its held-out e_j and the criterion; the chosen one marked."""
+        w = max(12, *(len(m) + 1 for m in self.scores))
         lines = [f"friction model by {self.folds}-fold cross-validation over time blocks (held-out e_j, WLS):",
-                 f"  {'model':<12}" + "".join(f"{j:>10}" for j in ACTUATED) + f"{'sum':>10}"]
+                 f"  {'model':<{w}}" + "".join(f"{j:>10}" for j in ACTUATED) + f"{'sum':>10}"]
         for m, v in self.scores.items():
             mark = "  ← chosen" if m == self.model else ""
-            lines.append(f"  {m:<12}" + "".join(f"{x:>10.4f}" for x in v) + f"{self.criterion[m]:>10.4f}{mark}")
+            lines.append(f"  {m:<{w}}" + "".join(f"{x:>10.4f}" for x in v) + f"{self.criterion[m]:>10.4f}{mark}")
         return "\n".join(lines)
 
 
@@ -185,8 +189,28 @@ def choose_friction(arm: PSM, samples: Samples | Sequence[Samples], candidates: 
         e = grams.scores(idx)
         scores[m] = np.mean(e, axis=0)
         crit[m] = float(np.sum(scores[m]))
+    # one model per joint: each joint's own best (the simplest within AUTO_TOLERANCE of its best held-out
+    # e_j), if the joints differ, scored as a candidate of its own (the bodies are shared: its e_j differ a little)
+    size = {m: len(friction.MODELS[m]) for m in names}
+    per_joint = []
+    for j in range(N_ACTUATED):
+        low_j = min(scores[m][j] for m in names)
+        per_joint.append(min((m for m in names if scores[m][j] <= low_j * (1 + AUTO_TOLERANCE)),
+                             key=lambda m: (size[m], scores[m][j])))
+    mixed = "/".join(per_joint)
+    if len(set(per_joint)) > 1:
+        terms_mixed = friction.joint_model(per_joint)
+        if terms_mixed:
+            if progress is not None:
+                progress(mixed)
+            if mixed not in bases:
+                bases[mixed] = base_parameters(arm, terms_mixed)
+            bp = bases[mixed]
+            scores[mixed] = np.mean(grams.scores([col[bp.parameter_names[i]] for i in bp.independent]), axis=0)
+            crit[mixed] = float(np.sum(scores[mixed]))
+            size[mixed] = sum(len(friction.MODELS[m]) for m in per_joint) / N_ACTUATED
     low = min(crit.values())
-    near = [m for m in names if crit[m] <= low * (1 + AUTO_TOLERANCE)]     # parsimony among the near-best
-    best = min(near, key=lambda m: (len(friction.MODELS[m]), crit[m]))
+    near = [m for m in scores if crit[m] <= low * (1 + AUTO_TOLERANCE)]     # parsimony among the near-best
+    best = min(near, key=lambda m: (size[m], crit[m]))
     return FrictionChoice(best, friction.model_terms(best),
                           scores, crit, folds)

@@ -362,7 +362,7 @@ def _bounds(arm: PSM, bp: BaseParameters, terms: Sequence[str]) -> tuple[list[in
         where: dict[str, int] = {}
         for t in ACTUATION_TERMS:
             i = nb + len(ACTUATION_TERMS) * j + ACTUATION_TERMS.index(t)
-            if t not in basic:
+            if t not in basic or i not in bp.columns:         # not fitted, or not this joint's (joint-qualified)
                 zero.append(i)
             elif t in ("armature", "coulomb", "viscous"):       # the package's Actuation requires these ≥ 0
                 nonneg.append(i)
@@ -371,7 +371,11 @@ def _bounds(arm: PSM, bp: BaseParameters, terms: Sequence[str]) -> tuple[list[in
             else:
                 where[t] = i
         for k, t in enumerate(bp.extra):
-            where[t] = p + len(bp.extra) * j + k
+            i = p + len(bp.extra) * j + k
+            if i in bp.columns:
+                where[t] = i
+            else:                                  # a term other joints have, not this one (joint-qualified)
+                zero.append(i)
         law = [t for t in _VELOCITY_LAW if t in where]
         if not law:
             continue
