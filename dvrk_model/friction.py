@@ -1,4 +1,4 @@
-"""Friction laws of the actuated joints as named terms, each linear in its coefficient (SPEC §13).
+"""Friction laws of the actuated joints as named terms, each linear in its coefficient (docs/model.md §11).
 
 Every term is ``coefficient_j · φ(q̄_j, q̄̇_j, q̄̈_j)`` per actuated joint j, in home coordinates
 (yaw rad, pitch rad, insertion m; efforts N·m, N·m, N). The four terms of
@@ -16,7 +16,16 @@ term                   φ                                             constraint
 ``spring``             ``q̄``: position-proportional (spring-like)       free         N·m/rad (N/m)
 ``spring_quadratic``   ``q̄²``                                          free         N·m/rad²
 ``coulomb_position``   ``q̄ sign(q̄̇)``: Coulomb growing with position    free         N·m/rad (N/m)
+``spring_cubic``       ``q̄³``                                          free         N·m/rad³ (N/m³)
+``spring_quartic``     ``q̄⁴``                                          free         N·m/rad⁴ (N/m⁴)
+``coulomb_quadratic``  ``q̄² sign(q̄̇)``: Coulomb growing toward both ends  free         N·m/rad² (N/m²)
 =====================  ============================================  ===========  ============
+
+The position polynomials (``spring`` … ``spring_quartic``, ``coulomb_position``, ``coulomb_quadratic``)
+describe what the bodies' rigid-body model cannot: cable and spring forces that vary along a joint's
+range (measured on both shared recordings: a held-out insertion residual that changes sign three
+times along the insertion, docs/model.md §11). They are fitted within the recording's range and
+grow fast outside it: a prediction far outside the recorded range should use a lower-order model.
 
 With ``viscous_positive`` the viscous coefficient is ``viscous + viscous_positive`` for q̄̇ > 0
 and ``viscous`` for q̄̇ < 0 (both ≥ 0). Friction models (:data:`MODELS`) are named sets of terms.
@@ -36,13 +45,14 @@ from typing import Any
 import numpy as np
 
 __all__ = ["BASIC_TERMS", "DISSIPATIVE", "EXTRA_TERMS", "MODELS", "SMOOTH_SCALE", "STRIBECK_SCALE", "TERMS",
-           "DEFAULT_MODEL", "basis", "columns", "extra_dissipation", "extra_forces", "model_terms"]
+           "DEFAULT_MODEL", "basis", "columns", "extra_dissipation", "extra_forces", "model_terms", "not_carried",
+           "not_carried_note", "position_coulomb_power", "position_work", "JOINTS", "joint_model", "joint_terms"]
 
 #: The package's four actuation terms (the layout of ``PSM.parameters``), in that order.
 BASIC_TERMS = ("coulomb", "viscous", "offset", "armature")
 #: Optional terms beyond them (functions of q̄ and q̄̇ only: no acceleration term among them).
 EXTRA_TERMS = ("coulomb_smooth", "viscous_positive", "drag", "stribeck", "spring", "spring_quadratic",
-               "coulomb_position")
+               "coulomb_position", "spring_cubic", "spring_quartic", "coulomb_quadratic")
 TERMS = BASIC_TERMS + EXTRA_TERMS
 #: Velocity scale v_s of ``coulomb_smooth`` per joint (rad/s, rad/s, m/s): tanh reaches 0.96 at 2 v_s.
 SMOOTH_SCALE = np.array([0.02, 0.02, 0.005])
@@ -73,25 +83,70 @@ MODELS: dict[str, tuple[str, ...]] = {
     "asymmetric": ("coulomb_smooth", "viscous", "viscous_positive", "drag", "offset", "spring", "armature"),
     "position": ("coulomb_smooth", "viscous", "viscous_positive", "drag", "offset", "spring", "spring_quadratic",
                  "coulomb_position", "armature"),
+    "polynomial": ("coulomb_smooth", "viscous", "viscous_positive", "drag", "offset", "spring", "spring_quadratic",
+                   "coulomb_position", "spring_cubic", "spring_quartic", "coulomb_quadratic", "armature"),
 }
 #: The model ``identify fit``/``calibrate`` use unless told (``auto`` chooses among :data:`MODELS`).
 DEFAULT_MODEL = "auto"
 
 
+#: The joints' names as friction terms qualify them (``"pitch.spring_cubic"``: that term on pitch only).
+JOINTS = ("yaw", "pitch", "insertion")
+
+
 def model_terms(model: str | Sequence[str]) -> tuple[str, ...]:
-    """The terms (in :data:`TERMS` order) of a model name of :data:`MODELS`, or of a sequence / a
-    comma-separated string of term names ('none' or '' for no friction terms)."""
+    """The terms (in :data:`TERMS` order) of a model name of :data:`MODELS`, of a sequence / a
+    comma-separated string of term names ('none' or '' for no friction terms), or of one model per joint
+    ``"YAW/PITCH/INSERTION"`` (e.g. ``"position/polynomial/polynomial"``; :func:`joint_model`). A term may
+    be qualified by a joint (``"pitch.spring_cubic"``): it is then that joint's only."""
+    if isinstance(model, str) and "/" in model:
+        parts = [m.strip() for m in model.split("/")]
+        if len(parts) != len(JOINTS) or any(m not in MODELS for m in parts):
+            raise ValueError(f"friction model per joint must be {'/'.join(JOINTS)} with each one of {', '.join(MODELS)}; "
+                             f"got {model!r}")
+        return joint_model(parts)
     if isinstance(model, str):
         if model in MODELS:
             return MODELS[model]
         names = [] if model.strip() in ("", "none") else [t.strip() for t in model.split(",")]
     else:
         names = list(model)
-    bad = [t for t in names if t not in TERMS]
+
+    def known(t: str) -> bool:
+        if t in TERMS:
+            return True
+        j, _, term = t.partition(".")
+        return j in JOINTS and term in TERMS
+
+    bad = [t for t in names if not known(t)]
     if bad or len(set(names)) != len(names):
-        raise ValueError(f"friction model must be one of {', '.join(MODELS)} or a comma-separated list of distinct "
-                         f"terms of {', '.join(TERMS)}; got {model!r}")
-    return tuple(t for t in TERMS if t in names)
+        raise ValueError(f"friction model must be one of {', '.join(MODELS)}, one per joint (YAW/PITCH/INSERTION), or a "
+                         f"comma-separated list of distinct terms of {', '.join(TERMS)} (an extra term may be qualified by "
+                         f"a joint, e.g. pitch.drag); got {model!r}")
+    plain = [t for t in TERMS if t in names]
+    qualified = [f"{j}.{t}" for t in TERMS for j in JOINTS if f"{j}.{t}" in names and t not in names]
+    return tuple(plain) + tuple(qualified)
+
+
+def joint_model(models: Sequence[str]) -> tuple[str, ...]:
+    """The terms of one model of :data:`MODELS` per joint (yaw, pitch, insertion): a term every joint has is
+    plain, a term some joints have is qualified by each of them (``"pitch.spring_cubic"``, ``"yaw.coulomb"``)."""
+    sets = [set(MODELS[m]) for m in models]
+    plain = [t for t in TERMS if all(t in s_ for s_ in sets)]
+    qualified = [f"{j}.{t}" for t in TERMS for j, s_ in zip(JOINTS, sets) if t in s_ and t not in plain]
+    return tuple(plain) + tuple(qualified)
+
+
+def joint_terms(terms: Sequence[str], joint: int) -> tuple[str, ...]:
+    """The terms joint ``joint`` has among ``terms`` (plain ones and those qualified by it), unqualified."""
+    out = []
+    for t in terms:
+        j, dot, term = t.partition(".")
+        if not dot:
+            out.append(t)
+        elif j == JOINTS[joint]:
+            out.append(term)
+    return tuple(t for t in TERMS if t in out)
 
 
 def basis(term: str, qbar: Any, qbar_d: Any, qbar_dd: Any) -> np.ndarray:
@@ -120,6 +175,12 @@ def basis(term: str, qbar: Any, qbar_d: Any, qbar_dd: Any) -> np.ndarray:
         out = q * q
     elif term == "coulomb_position":
         out = q * np.sign(v)
+    elif term == "spring_cubic":
+        out = q ** 3
+    elif term == "spring_quartic":
+        out = q ** 4
+    elif term == "coulomb_quadratic":
+        out = q * q * np.sign(v)
     else:
         raise ValueError(f"friction term must be one of {', '.join(TERMS)}; got {term!r}")
     return np.broadcast_to(out, shape)
@@ -160,6 +221,49 @@ def dissipates(laws: Mapping[str, Any], rtol: float = DISSIPATION_RTOL) -> np.nd
                 scale = max(scale, float(np.max(np.abs(np.asarray(c, dtype=float)[j] * phi))))
         out[j] = bool(np.all(f * np.sign(v) >= -rtol * max(scale, 1e-300)))
     return out
+
+
+def not_carried(extra: Mapping[str, Any], carried: Sequence[str] = ()) -> list[str]:
+    """The terms of ``extra`` (name → coefficients) with a non-zero coefficient that an export cannot
+    carry (those not in ``carried``), in :data:`EXTRA_TERMS` order."""
+    return [t for t in EXTRA_TERMS if t in extra and t not in carried and np.any(np.asarray(extra[t], dtype=float))]
+
+
+def not_carried_note(fmt: str, extra: Mapping[str, Any], carried: Sequence[str] = ()) -> str:
+    """One line naming the extra friction terms ``fmt`` (e.g. 'URDF') leaves out, with their coefficients
+    ('' when it leaves none out): for the file's comment and a warning."""
+    left = not_carried(extra, carried)
+    if not left:
+        return ""
+    vals = "; ".join(f"{t} ({', '.join(f'{float(x):.6g}' for x in np.asarray(extra[t], dtype=float))})" for t in left)
+    return f"{fmt} cannot carry the extra friction terms {', '.join(left)}: left out: {vals}"
+
+
+#: The conservative position terms: φ = q̄^k, whose work from q̄₀ to q̄ is c (q̄^{k+1} − q̄₀^{k+1}) / (k + 1).
+POSITION_POWERS = {"spring": 1, "spring_quadratic": 2, "spring_cubic": 3, "spring_quartic": 4}
+#: The position-dependent Coulomb terms: φ = q̄^k sign(q̄̇), power c q̄^k |q̄̇| (not of one sign).
+POSITION_COULOMB = {"coulomb_position": 1, "coulomb_quadratic": 2}
+
+
+def position_work(extra: Mapping[str, Any], qbar: Any, qbar0: Any) -> np.ndarray:
+    """Work [J] (...,) done against the conservative position terms of ``extra`` from ``qbar0`` to ``qbar``
+    (each (..., 3)): ``Σ_j Σ_t c_t,j (q̄_j^{k+1} − q̄0_j^{k+1}) / (k + 1)`` (the energy balance of a simulation)."""
+    q, q0 = np.asarray(qbar, dtype=float), np.asarray(qbar0, dtype=float)
+    out = np.zeros(np.broadcast_shapes(q.shape, q0.shape))
+    for t, k in POSITION_POWERS.items():
+        if t in extra:
+            out = out + np.asarray(extra[t], dtype=float) * (q ** (k + 1) - q0 ** (k + 1)) / (k + 1)
+    return np.sum(out, axis=-1)
+
+
+def position_coulomb_power(extra: Mapping[str, Any], qbar: Any, qbar_d: Any) -> np.ndarray:
+    """Power [W] (...,) the position-dependent Coulomb terms of ``extra`` take out: ``Σ c q̄^k |q̄̇|``."""
+    q, v = np.asarray(qbar, dtype=float), np.asarray(qbar_d, dtype=float)
+    out = np.zeros(np.broadcast_shapes(q.shape, v.shape))
+    for t, k in POSITION_COULOMB.items():
+        if t in extra:
+            out = out + np.asarray(extra[t], dtype=float) * q ** k * np.abs(v)
+    return np.sum(out, axis=-1)
 
 
 def _check(extra: Mapping[str, Any]) -> None:

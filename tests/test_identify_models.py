@@ -34,6 +34,11 @@ LAWS = {
     "asymmetric": ({"coulomb": np.zeros(3)},
                    {"coulomb_smooth": [0.05, 0.07, 0.4], "viscous_positive": [0.15, 0.2, 1.0],
                     "drag": [0.03, 0.06, 0.8], "spring": [0.2, -0.1, 1.5]}),
+    "polynomial": ({"coulomb": np.zeros(3)},
+                   {"coulomb_smooth": [0.05, 0.07, 0.4], "viscous_positive": [0.15, 0.2, 1.0],
+                    "drag": [0.03, 0.06, 0.8], "spring": [0.2, -0.1, 1.5], "spring_quadratic": [0.1, 0.2, -20.0],
+                    "coulomb_position": [0.02, 0.03, 0.5], "spring_cubic": [0.3, 0.2, -200.0],
+                    "spring_quartic": [0.1, -1.0, 1200.0], "coulomb_quadratic": [0.05, 0.1, 10.0]}),
 }
 
 
@@ -53,7 +58,8 @@ def test_friction_terms_closed_form():
     vs, vst = friction.SMOOTH_SCALE, friction.STRIBECK_SCALE
     expected = {"coulomb_smooth": np.tanh(v / vs), "viscous_positive": np.where(v > 0, v, 0.0),
                 "drag": v * np.abs(v), "stribeck": np.sign(v) * np.exp(-(v / vst) ** 2), "spring": q,
-                "spring_quadratic": q**2, "coulomb_position": q * np.sign(v)}
+                "spring_quadratic": q**2, "coulomb_position": q * np.sign(v), "spring_cubic": q**3,
+                "spring_quartic": q**4, "coulomb_quadratic": q**2 * np.sign(v)}
     assert set(expected) == set(friction.EXTRA_TERMS)
     for t, phi in expected.items():
         assert_close(friction.extra_forces({t: c}, q, v), c * phi, atol=EXACT, what=t)
@@ -121,7 +127,7 @@ def test_auto_picks_the_simulated_rich_law():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("law", ["classic", "asymmetric"])
+@pytest.mark.parametrize("law", ["classic", "asymmetric", "polynomial"])
 def test_auto_picks_the_simulated_law(law):
     choice = idf.choose_friction(truth_arm(), _samples(law_arm(law)))
     assert choice.model == law, choice.table()
@@ -313,3 +319,145 @@ def test_subnormal_time_step_names_the_file(tmp_path):
     p.write_text("t,q_yaw,q_pitch,q_insertion\n0,0,0,0.1\n5e-324,0,0,0.1\n1e-323,0,0,0.1\n")
     with pytest.raises(ValueError, match=r"t\.csv: column t has a time step"):
         idf.read_recording(p, "csv")
+
+
+def test_identify_dvrk_script_progress_is_off_when_quiet_or_not_a_terminal():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "identify_dvrk.py"
+    spec = importlib.util.spec_from_file_location("identify_dvrk", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert mod.progress(3, "x", quiet=True).disable
+    assert mod.progress(3, "x").disable            # pytest's stderr is not a terminal
+    out = subprocess.run([sys.executable, str(path), "--help"], capture_output=True, text=True, check=True).stdout
+    assert "--quiet" in out
+
+
+# ---- memory: the regressor in pieces (issue 23) -----------------------------------------------------------
+PIECE_RTOL = 1e-8                # the pieces against the whole: the overlap leaves < 1e-16 of the filter's tail; what differs is
+                                 # the rounding of the 6th-order filter in transfer-function form (measured 1.2e-10 relative)
+#: bytes per sample the identification may add beyond its pieces' constant (the regressor stacked over the
+#: samples would be 3 × p × 8 ≈ 2.5 KB per copy, and was ~9–14 KB per sample with its copies)
+BYTES_PER_SAMPLE_MAX = 1500
+
+
+def test_regressor_in_pieces_equals_the_whole():
+    from dvrk_model.identify.solvers import regressor_chunks
+
+    arm = truth_arm()
+    s = _samples(law_arm("rich"), n=3000)
+    terms = ("coulomb_smooth", "drag")
+    whole = idf.regressor_rows(arm, s, terms)
+    sub = s.subset(np.arange(s.n) % 7 != 3)              # holes in the index, as a held-out block makes
+    whole_sub = idf.regressor_rows(arm, sub, terms)
+    for samples, ref in ((s, whole), (sub, whole_sub)):
+        got = np.zeros_like(ref)
+        import dvrk_model.identify.processing as pr
+
+        for sl, rows in samples.through_filter_chunks(lambda q, v, a: idf.extended_regressor(arm, terms, q, v, a),
+                                                      chunk=500):
+            got[3 * sl.start:3 * sl.stop] = rows.reshape(-1, ref.shape[1])
+        assert_close(got, ref, atol=PIECE_RTOL * np.max(np.abs(ref)), what="regressor in pieces of 500")
+        assert len(list(regressor_chunks(arm, samples, terms))) >= 1
+        assert pr.filter_margin(200.0) > 0
+
+
+def test_identify_from_pieces_equals_the_stacked_least_squares():
+    """WLS of identify (per-joint running QR) against numpy's lstsq on the stacked weighted regressor."""
+    arm = truth_arm()
+    s = _samples(law_arm("rich"), n=3000).usable_only()
+    terms = friction.model_terms("rich")
+    fit = idf.identify(arm, s, "wls", terms)
+    W = idf.regressor_rows(arm, s, fit.base.extra)[:, fit.base.independent]
+    y = s.tau.reshape(-1)
+    b, *_ = np.linalg.lstsq(W, y, rcond=None)
+    dof = len(y) - W.shape[1]
+    sig = np.sqrt(np.sum((y - W @ b).reshape(-1, 3) ** 2, axis=0) / (dof / 3) / s.noise_bandwidth)
+    w = np.tile(1 / sig, s.n)
+    bw, *_ = np.linalg.lstsq(W * w[:, None], y * w, rcond=None)
+    assert_close(fit.sigma, sig, rtol=1e-9, what="noise level per joint")
+    assert_close(fit.beta, bw, rtol=1e-7, atol=1e-9 * np.max(np.abs(bw)), what="WLS base parameters")
+    e = np.linalg.norm((y - W @ bw).reshape(-1, 3), axis=0) / np.linalg.norm(y.reshape(-1, 3), axis=0)
+    assert_close(fit.errors, e, rtol=1e-9, what="relative errors")
+
+
+def _peak_bytes(n: int) -> int:
+    import tracemalloc
+
+    s = _samples(law_arm("rich"), n=n)
+    tracemalloc.start()
+    tracemalloc.reset_peak()
+    base, _ = tracemalloc.get_traced_memory()
+    idf.choose_friction(truth_arm(), s, ["classic", "rich"])        # what fit does by default, then the fit
+    idf.identify(truth_arm(), s, "wls", friction.model_terms("rich"))
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    return peak - base
+
+
+@pytest.mark.slow
+def test_identify_memory_per_sample_is_bounded():
+    """tracemalloc's peak (numpy's buffers included) of choose_friction + identify at 20 k and 60 k samples."""
+    small, large = _peak_bytes(20_000), _peak_bytes(60_000)
+    per_sample = (large - small) / 40_000
+    assert per_sample < BYTES_PER_SAMPLE_MAX, f"{per_sample:.0f} bytes per sample (peaks {small}, {large})"
+
+
+def test_readme_identification_figures_are_the_scripts_output():
+    """README's table of the shared recordings quotes docs/identification_targets.txt, which
+    `scripts/identify_dvrk.py --targets … -o docs/identification_targets.txt` writes."""
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    out = (root / "docs" / "identification_targets.txt").read_text(encoding="utf-8")
+    readme = (root / "README.md").read_text(encoding="utf-8")
+    triple = r"(\d\.\d{3}) \| (\d\.\d{3}) \| (\d\.\d{3})"
+    median = re.search(r"median over blocks e = " + triple, out).groups()
+    cal = re.search(r"calibrated e = " + triple + r"; PSM\(\) e = " + triple, out).groups()
+    first = re.search(r"that period: e = " + triple, out).groups()
+    rows = {"`fit` on 4 of 5 time blocks": median, "`calibrate` on its first 10 s": cal[:3],
+            "`PSM()` itself": cal[3:], "first arm `one_results.csv`": first}
+    for what, nums in rows.items():
+        line = next(ln for ln in readme.splitlines() if ln.startswith("|") and what in ln)
+        assert " | ".join(nums) in line, (what, nums, line)
+
+
+def test_recording_samples_limit_is_one_named_line(tmp_path, monkeypatch):
+    p = tmp_path / "r.csv"
+    p.write_text("\n".join(",".join(["0.1"] * 9) for _ in range(20)) + "\n")
+    monkeypatch.setenv("DVRK_MODEL_MAX_RECORDING_SAMPLES", "10")
+    with pytest.raises(ValueError, match=r"^the samples of .*r\.csv = 20 exceeds the limit of 10 \(samples \(rows\) of a "
+                                         r"recording read.*DVRK_MODEL_MAX_RECORDING_SAMPLES to raise it$"):
+        idf.read_recording(p)
+
+
+# ---- one friction model per joint ----------------------------------------------------------------------
+def test_joint_models_parse_and_select_their_columns():
+    t = friction.model_terms("classic/rich/rich")
+    assert "viscous" in t and "yaw.coulomb" in t and "pitch.drag" in t and "drag" not in t and "yaw.drag" not in t
+    assert set(friction.joint_terms(t, 0)) == set(friction.MODELS["classic"])
+    assert set(friction.joint_terms(t, 2)) == set(friction.MODELS["rich"])
+    cols = idf.parameter_columns(truth_arm(), t)
+    names = np.array(idf.extended_names(truth_arm(), ("coulomb_smooth", "drag", "spring")))[cols]
+    assert "yaw.coulomb" in names and "pitch.coulomb" not in names and "yaw.drag" not in names and "insertion.drag" in names
+    for bad in ("classic/rich", "classic/rich/wobble", "elbow.drag"):
+        with pytest.raises(ValueError, match="friction model"):
+            friction.model_terms(bad)
+
+
+def test_auto_picks_one_model_per_joint_and_the_sdp_holds_the_others_at_zero():
+    a0 = truth_arm()
+    act = a0.actuation.replace(coulomb=[0.08, 0.0, 0.0],
+                               extra={"coulomb_smooth": [0.0, 0.07, 0.4], "drag": [0.0, 0.06, 0.8], "spring": [0.0, -0.1, 1.5]})
+    s = _samples(a0._replace(actuation=act))
+    choice = idf.choose_friction(a0, s, ["classic", "rich"])
+    assert choice.model == "classic/rich/rich", choice.table()
+    fit = idf.identify(a0, s, "sdp", choice.terms)
+    arm = fit.arm(a0)
+    assert arm.actuation.coulomb[1] == 0 and arm.actuation.coulomb[2] == 0
+    for t in ("coulomb_smooth", "drag", "spring"):
+        assert arm.actuation.extra[t][0] == 0, t
+    assert_close(arm.actuation.extra["spring"][1:], [-0.1, 1.5], rtol=0.2, what="pitch and insertion springs")

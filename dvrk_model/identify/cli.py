@@ -36,13 +36,18 @@ from .prediction import predict, predict_samples, write_prediction
 from .processing import Processing, Samples, filter_signal, process, saturated_rows, stale_rows
 from .recordings import Recording, read_recording
 from .report import fit_summary, fit_table, plot_excitation, plot_fit, provenance, save_identified, write_report
-from .solvers import Fit, _sdp, identify, regressor_rows, relative_errors
+from .solvers import Fit, _sdp, identify, joint_factors, regularization_scale, relative_errors
 
 PROG = "python -m dvrk_model.identify"
-#: calibrate's friction model unless told: the law ``fit --friction auto`` chooses on both shared
-#: recordings (the cross-validation of a 10 s recording is too noisy to choose among 41 parameters:
-#: it picks a poorer law there; measured in the README).
-CALIBRATE_FRICTION = "position"
+#: calibrate's friction model unless told: ``fit --friction auto``'s choice on the second arm
+#: (position polynomials up to q̄⁴ on pitch and insertion) with yaw's velocity law only (``asymmetric``):
+#: a 10 s recording covers less of each joint's range, and yaw's position terms are the ones that
+#: extrapolate worst outside it. Measured (README) on the second arm's rows 2000… after calibrating on
+#: rows 0…2000 — which is also how this default was picked among four, so it is tuned on that run:
+#: position 0.049 / 0.149 / 0.144, polynomial 0.058 / 0.118 / 0.112, position/polynomial/polynomial
+#: 0.079 / 0.123 / 0.115, asymmetric/polynomial/polynomial 0.047 / 0.102 / 0.114. The cross-validation
+#: of a 10 s recording is too noisy to choose (it picks poorer laws there).
+CALIBRATE_FRICTION = "asymmetric/polynomial/polynomial"
 
 
 def _friction_arg(text: str) -> str:
@@ -103,9 +108,10 @@ def _add_model(p: argparse.ArgumentParser, default_friction: str = friction.DEFA
     from .._cli import nonneg_int
 
     p.add_argument("--friction", type=_friction_arg, default=default_friction, metavar="MODEL",
-                   help=f"friction model: auto (chosen by cross-validation over time blocks), one of "
-                        f"{', '.join(friction.MODELS)}, or a comma-separated list of terms of {', '.join(friction.TERMS)} "
-                        f"(default {default_friction})")
+                   help=f"friction model: auto (chosen by cross-validation over time blocks, among the models and one "
+                        f"model per joint), one of {', '.join(friction.MODELS)}, one per joint as YAW/PITCH/INSERTION "
+                        f"(e.g. position/polynomial/polynomial), or a comma-separated list of terms of "
+                        f"{', '.join(friction.TERMS)} (default {default_friction})")
     p.add_argument("--terms", type=_terms_arg, default=None, help="the same as --friction with a list of terms (kept "
                    "for old command lines)")
     p.add_argument("--folds", type=nonneg_int, default=CV_FOLDS,
@@ -373,14 +379,16 @@ def _nearest_consistent(arm: PSM, train: Sequence[Samples], terms: Sequence[str]
         return identify(arm, train, "sdp", terms, base=fit.base)
     base = fit.base
     groups = [g.usable_only() for g in train]
-    W = np.vstack([regressor_rows(arm, g, base.extra)[:, base.independent] for g in groups])
-    y = np.concatenate([g.tau.reshape(-1) for g in groups])
-    params, _, st, desc = _sdp(arm, base, W, y, np.ones(len(y)), terms, PSEUDO_INERTIA_EPS, SDP_REGULARIZATION,
-                               extended_parameters(arm, base.extra), "CLARABEL")
+    Rj = joint_factors(arm, groups, base)            # per joint the R factor of [W_b y]: no stacked regressor
+    S = np.vstack(Rj)
+    rows = N_ACTUATED * sum(g.n for g in groups)
+    params, _, st, desc = _sdp(arm, base, S[:, :-1], S[:, -1], np.ones(len(S)), terms, PSEUDO_INERTIA_EPS,
+                               SDP_REGULARIZATION, extended_parameters(arm, base.extra), "CLARABEL",
+                               reg_scale=regularization_scale(arm, base, groups), rows=rows)
     beta = base.beta(params)
-    errors = relative_errors(y.reshape(-1, N_ACTUATED), (W @ beta).reshape(-1, N_ACTUATED))
+    errors = np.sqrt(np.array([np.sum((R[:, :-1] @ beta - R[:, -1]) ** 2) / np.sum(R[:, -1] ** 2) for R in Rj]))
     return Fit("sdp", base, beta, np.full(base.rank, np.nan), params, np.full(N_ACTUATED, np.nan), errors,
-               float(np.linalg.cond(W)), base.rank, st, len(y) // N_ACTUATED, desc)
+               float(np.linalg.cond(S[:, :-1])), base.rank, st, rows // N_ACTUATED, desc)
 
 
 def _cmd_calibrate(args: argparse.Namespace, argv: Sequence[str] | None) -> int:

@@ -6,7 +6,10 @@ candidate of :data:`dvrk_model.friction.MODELS` (or those given) by WLS on all b
 contiguous time blocks of each recording and scores the left-out block with the relative error per
 joint ``e_j = ‖τ_j − τ̂_j‖ / ‖τ_j‖`` (stale and saturated samples left out); the model with the
 smallest mean held-out error summed over the joints wins (the one with the fewest terms among
-those within :data:`AUTO_TOLERANCE` of it). The regressor is computed once for the
+those within :data:`AUTO_TOLERANCE` of it). Each joint's own best model (the simplest within
+:data:`AUTO_TOLERANCE` of its best e_j) is a candidate too when the joints differ (``"YAW/PITCH/INSERTION"``,
+e.g. ``position/polynomial/polynomial``): a high-order position polynomial on a joint that gains nothing
+from it (yaw on the second arm) extrapolates badly outside the recorded range. The regressor is computed once for the
 union of the candidates' terms; each candidate takes its base-parameter columns from it.
 """
 
@@ -23,7 +26,7 @@ from ..model import ACTUATED, N_ACTUATED
 from ..psm import PSM
 from .base import BaseParameters, base_parameters, extended_names
 from .processing import Samples
-from .solvers import regressor_rows
+from .solvers import regressor_chunks
 
 __all__ = ["CV_FOLDS", "FrictionChoice", "choose_friction", "cv_scores", "time_blocks"]
 
@@ -54,11 +57,12 @@ class FrictionChoice:
 
     def table(self) -> str:
         """One line per candidate: its held-out e_j and the criterion; the chosen one marked."""
+        w = max(12, *(len(m) + 1 for m in self.scores))
         lines = [f"friction model by {self.folds}-fold cross-validation over time blocks (held-out e_j, WLS):",
-                 f"  {'model':<12}" + "".join(f"{j:>10}" for j in ACTUATED) + f"{'sum':>10}"]
+                 f"  {'model':<{w}}" + "".join(f"{j:>10}" for j in ACTUATED) + f"{'sum':>10}"]
         for m, v in self.scores.items():
             mark = "  ← chosen" if m == self.model else ""
-            lines.append(f"  {m:<12}" + "".join(f"{x:>10.4f}" for x in v) + f"{self.criterion[m]:>10.4f}{mark}")
+            lines.append(f"  {m:<{w}}" + "".join(f"{x:>10.4f}" for x in v) + f"{self.criterion[m]:>10.4f}{mark}")
         return "\n".join(lines)
 
 
@@ -80,22 +84,36 @@ class _Grams:
     the WLS fit of any column subset on any union of blocks is a small solve (no pass over the rows)."""
 
     def __init__(self, designs: Sequence[np.ndarray], targets: Sequence[np.ndarray], folds: int) -> None:
+        self._empty(designs[0].shape[1], folds)
+        for X, y in zip(designs, targets):
+            m = len(y) // N_ACTUATED
+            self.add(X, y, _block_ids(m, folds))
+
+    def _empty(self, p: int, folds: int) -> None:
         self.folds = folds
-        p = designs[0].shape[1]
         self.G = np.zeros((folds, N_ACTUATED, p, p))
         self.b = np.zeros((folds, N_ACTUATED, p))
         self.c = np.zeros((folds, N_ACTUATED))
         self.n = np.zeros((folds, N_ACTUATED))
-        self.yy_norm = np.zeros((folds, N_ACTUATED))
-        for X, y in zip(designs, targets):
-            m = len(y) // N_ACTUATED
-            for i, blk in enumerate(time_blocks(m, folds)):
-                for j in range(N_ACTUATED):
-                    Xj, yj = X[j::N_ACTUATED][blk], y[j::N_ACTUATED][blk]
-                    self.G[i, j] += Xj.T @ Xj
-                    self.b[i, j] += Xj.T @ yj
-                    self.c[i, j] += yj @ yj
-                    self.n[i, j] += len(yj)
+
+    @classmethod
+    def from_pieces(cls, pieces: Any, p: int, folds: int) -> "_Grams":
+        """From ``(X, y, block ids)`` pieces of the designs (rows 3 i + j; one block id per sample)."""
+        out = cls.__new__(cls)
+        out._empty(p, folds)
+        for X, y, ids in pieces:
+            out.add(X, y, ids)
+        return out
+
+    def add(self, X: np.ndarray, y: np.ndarray, ids: np.ndarray) -> None:
+        for i in np.unique(ids):
+            sel = ids == i
+            for j in range(N_ACTUATED):
+                Xj, yj = X[j::N_ACTUATED][sel], y[j::N_ACTUATED][sel]
+                self.G[i, j] += Xj.T @ Xj
+                self.b[i, j] += Xj.T @ yj
+                self.c[i, j] += yj @ yj
+                self.n[i, j] += len(yj)
 
     def scores(self, idx: Sequence[int]) -> np.ndarray:
         """Held-out e_j (folds, 3) of the WLS fit on columns ``idx``, fold i leaving out block i."""
@@ -112,6 +130,14 @@ class _Grams:
             res = np.array([self.c[i, j] - 2 * beta @ b[i, j] + beta @ G[i, j] @ beta for j in range(N_ACTUATED)])
             out[i] = np.sqrt(np.maximum(res, 0.0) / self.c[i])
         return out
+
+
+def _block_ids(n: int, folds: int) -> np.ndarray:
+    """(n,) the time block (0 … folds − 1) of each of n samples (:func:`time_blocks`)."""
+    ids = np.empty(n, dtype=int)
+    for i, m in enumerate(time_blocks(n, folds)):
+        ids[m] = i
+    return ids
 
 
 def _solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -143,7 +169,13 @@ def choose_friction(arm: PSM, samples: Samples | Sequence[Samples], candidates: 
     groups = [g.usable_only() for g in groups]
     if any(g.tau is None for g in groups):
         raise ValueError("the samples have no efforts (tau): choosing a friction model needs them")
-    grams = _Grams([regressor_rows(arm, g, union) for g in groups], [g.tau.reshape(-1) for g in groups], folds)
+    def pieces():                  # the regressor piece by piece (memory of one piece, not of the recording)
+        for g in groups:
+            ids = _block_ids(g.n, folds)
+            for sl, X in regressor_chunks(arm, g, union):
+                yield X, g.tau[sl].reshape(-1), ids[sl]
+
+    grams = _Grams.from_pieces(pieces(), len(col), folds)
     bases = {} if bases is None else bases
     scores, crit = {}, {}
     for m in names:
@@ -157,8 +189,28 @@ def choose_friction(arm: PSM, samples: Samples | Sequence[Samples], candidates: 
         e = grams.scores(idx)
         scores[m] = np.mean(e, axis=0)
         crit[m] = float(np.sum(scores[m]))
+    # one model per joint: each joint's own best (the simplest within AUTO_TOLERANCE of its best held-out
+    # e_j), if the joints differ, scored as a candidate of its own (the bodies are shared: its e_j differ a little)
+    size = {m: len(friction.MODELS[m]) for m in names}
+    per_joint = []
+    for j in range(N_ACTUATED):
+        low_j = min(scores[m][j] for m in names)
+        per_joint.append(min((m for m in names if scores[m][j] <= low_j * (1 + AUTO_TOLERANCE)),
+                             key=lambda m: (size[m], scores[m][j])))
+    mixed = "/".join(per_joint)
+    if len(set(per_joint)) > 1:
+        terms_mixed = friction.joint_model(per_joint)
+        if terms_mixed:
+            if progress is not None:
+                progress(mixed)
+            if mixed not in bases:
+                bases[mixed] = base_parameters(arm, terms_mixed)
+            bp = bases[mixed]
+            scores[mixed] = np.mean(grams.scores([col[bp.parameter_names[i]] for i in bp.independent]), axis=0)
+            crit[mixed] = float(np.sum(scores[mixed]))
+            size[mixed] = sum(len(friction.MODELS[m]) for m in per_joint) / N_ACTUATED
     low = min(crit.values())
-    near = [m for m in names if crit[m] <= low * (1 + AUTO_TOLERANCE)]     # parsimony among the near-best
-    best = min(near, key=lambda m: (len(friction.MODELS[m]), crit[m]))
+    near = [m for m in scores if crit[m] <= low * (1 + AUTO_TOLERANCE)]     # parsimony among the near-best
+    best = min(near, key=lambda m: (size[m], crit[m]))
     return FrictionChoice(best, friction.model_terms(best),
                           scores, crit, folds)

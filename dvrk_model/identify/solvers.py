@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -30,6 +30,46 @@ def regressor_rows(arm: PSM, samples: Samples, extra: Sequence[str] = ()) -> np.
     ``extra`` friction terms appended (:func:`~dvrk_model.identify.base.extended_regressor`)."""
     Y = samples.through_filter(lambda q, v, a: extended_regressor(arm, extra, q, v, a))
     return Y.reshape(-1, Y.shape[-1])
+
+
+def regressor_chunks(arm: PSM, samples: Samples, extra: Sequence[str] = (), columns: Any = None
+                     ) -> Iterator[tuple[slice, np.ndarray]]:
+    """:func:`regressor_rows` in pieces: ``(sl, rows)`` with rows (3 m, k) of the samples ``sl``
+    (:meth:`Samples.through_filter_chunks`), restricted to ``columns`` if given."""
+    for sl, Y in samples.through_filter_chunks(lambda q, v, a: extended_regressor(arm, extra, q, v, a)):
+        Y = Y.reshape(-1, Y.shape[-1])
+        yield sl, (Y if columns is None else Y[:, columns])
+
+
+def _r_update(R: np.ndarray | None, rows: np.ndarray) -> np.ndarray:
+    """The R factor of ``[previous rows; rows]`` from the previous R factor (a running QR: memory of one piece)."""
+    from scipy.linalg import qr
+
+    stack = rows if R is None else np.vstack([R, rows])
+    if len(stack) == 0:
+        return np.zeros((0, rows.shape[1]))
+    return qr(stack, mode="r")[0][:min(stack.shape)]
+
+
+def joint_factors(arm: PSM, groups: Sequence[Samples], bp: BaseParameters, own_offsets: bool = False
+                  ) -> list[np.ndarray]:
+    """Per joint j, the R factor (c, c) of ``[W_b,j  F_j  y_j]`` (the base regressor's rows of joint j over
+    every sample of every recording, the own-offset columns F, the efforts), accumulated piece by piece
+    (:func:`regressor_chunks`): ``‖W_b,j β + F_j u − y_j‖² = ‖R_j [β; u; −1]‖²`` for every β, u, so the
+    least-squares fits, their residuals per joint and the SDP need these and never the stacked regressor."""
+    k = len(groups)
+    nf = N_ACTUATED * (k - 1) if own_offsets and k > 1 else 0
+    R: list[np.ndarray | None] = [None] * N_ACTUATED
+    for g_i, g in enumerate(groups):
+        for sl, W in regressor_chunks(arm, g, bp.extra, bp.independent):
+            m = sl.stop - sl.start
+            tau = g.tau[sl]
+            for j in range(N_ACTUATED):
+                F = np.zeros((m, nf))
+                if nf and g_i >= 1:
+                    F[:, N_ACTUATED * (g_i - 1) + j] = 1.0
+                R[j] = _r_update(R[j], np.hstack([W[j::N_ACTUATED], F, tau[:, j:j + 1]]))
+    return [r for r in R]
 
 
 def relative_errors(tau: np.ndarray, tau_hat: np.ndarray) -> np.ndarray:
@@ -72,8 +112,10 @@ class Fit:
 
     def predict(self, arm: PSM, samples: Samples) -> np.ndarray:
         """Efforts τ̄ (M, 3) of the fitted model at the samples (home coordinates)."""
-        return (regressor_rows(arm, samples, self.base.extra)[:, self.base.independent] @ self.beta
-                ).reshape(-1, N_ACTUATED)
+        out = np.empty((samples.n, N_ACTUATED))
+        for sl, W in regressor_chunks(arm, samples, self.base.extra, self.base.independent):
+            out[sl] = (W @ self.beta).reshape(-1, N_ACTUATED)
+        return out
 
     def arm(self, arm: PSM) -> PSM:
         """``arm`` with the identified parameters (``sdp`` only: standard parameters are needed)."""
@@ -104,21 +146,26 @@ def _check_moving(qbar: np.ndarray) -> None:
 
 
 def _check_excitation(arm: PSM, qbar: np.ndarray, Wb: np.ndarray, base: BaseParameters) -> tuple[int, float]:
-    """Rank and condition number of the data's base regressor; ValueError if a joint does not move
-    or the data cannot identify every base parameter; a warning if it is badly conditioned."""
+    """Rank and condition number of the data's base regressor with its columns scaled to unit norm
+    (independent of the parameters' units: a q̄⁴ column of the insertion in m is ~1e-3 of a q̄ column);
+    ValueError if a joint does not move or the data cannot identify every base parameter; a warning if
+    it is badly conditioned. ``Wb``: the base regressor, or its R factor (same singular values and
+    column norms)."""
     _check_moving(qbar)
-    s = np.linalg.svd(Wb, compute_uv=False)
+    norms = np.linalg.norm(Wb, axis=0)
+    Ws = Wb / np.where(norms > 0, norms, 1.0)
+    s = np.linalg.svd(Ws, compute_uv=False)
     rank = int(np.sum(s > s[0] / DATA_COND_MAX))
     if rank < base.rank:
-        _, _, Vt = np.linalg.svd(Wb, full_matrices=False)
+        _, _, Vt = np.linalg.svd(Ws, full_matrices=False)
         worst = [base.labels[i] for i in np.argsort(-np.abs(Vt[-1]))[:2]]
         raise ValueError(f"the trajectory does not excite the arm: the data's base regressor has rank {rank} < "
                          f"{base.rank} base parameters (unidentifiable, e.g. {'; '.join(worst)})")
     cond = float(s[0] / s[-1])
     if cond > COND_WARN:
-        _warn(f"the base regressor of the data is badly conditioned (cond {cond:.3g} > {COND_WARN:g}): "
-              "the base parameters are poorly determined; use a richer excitation")
-    return rank, cond
+        _warn(f"the base regressor of the data is badly conditioned (cond {cond:.3g} > {COND_WARN:g}) with its columns "
+              "scaled to unit norm: the base parameters are poorly determined; use a richer excitation")
+    return rank, float(np.linalg.cond(Wb))
 
 
 def _ls(Wb: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -148,7 +195,7 @@ def identify(arm: PSM, samples: Samples | Sequence[Samples], method: str = "sdp"
              regularization: float = SDP_REGULARIZATION, prior: Any = None, solver: str = "CLARABEL",
              symmetric_links: bool = True, own_offsets: bool = False,
              ridge: tuple[float, np.ndarray, np.ndarray] | None = None) -> Fit:
-    """Fit ``arm``'s parameters to processed samples (SPEC §13).
+    """Fit ``arm``'s parameters to processed samples (docs/model.md §11).
 
     ``method``: ``"ols"`` ``β̂ = argmin ‖W_b β − τ‖²``; ``"wls"`` the same with the rows of joint j
     weighted by ``1/σ_j``, σ_j the per-joint noise level of the OLS residual; ``"sdp"``
@@ -195,52 +242,78 @@ def identify(arm: PSM, samples: Samples | Sequence[Samples], method: str = "sdp"
     if n_all < need:
         raise ValueError(f"{n_all} samples after processing is too few to fit {bp.rank} base parameters "
                          f"(need ≥ {need}); record longer")
-    Wb = np.vstack([regressor_rows(arm, g, bp.extra)[:, bp.independent] for g in groups])
-    y = np.concatenate([g.tau.reshape(-1) for g in groups])
-    F = _offset_columns([g.n for g in groups]) if own_offsets and len(groups) > 1 else np.zeros((len(y), 0))
-    m, r = Wb.shape
-    rank, cond = _check_excitation(arm, np.vstack([g.qbar for g in groups]), Wb, bp)
+    # per joint the R factor of [W_b F y] (memory of one piece of the regressor, not of the recording)
+    Rj = joint_factors(arm, groups, bp, own_offsets)
+    r = bp.rank
+    nf = Rj[0].shape[1] - r - 1
+    m = N_ACTUATED * n_all
+    yy = np.array([float(np.sum(R[:, -1] ** 2)) for R in Rj])
+
+    def rss(R: np.ndarray, x: np.ndarray) -> float:
+        return float(np.sum((R[:, :-1] @ x - R[:, -1]) ** 2))
+
+    S = np.vstack(Rj)                                  # the unweighted problem, (3 c) rows
+    rank, cond = _check_excitation(arm, np.vstack([g.qbar for g in groups]), S[:, :r], bp)
     kappa = float(np.mean([g.noise_bandwidth for g in groups]))
-    X = np.hstack([Wb, F])
     t0 = time.perf_counter()
-    beta, res = _ls(X, y)
-    dof = m - X.shape[1]
-    sigma = np.sqrt(np.sum(res.reshape(-1, N_ACTUATED) ** 2, axis=0) / (dof / N_ACTUATED) / kappa)
+    beta, *_ = np.linalg.lstsq(S[:, :-1], S[:, -1], rcond=None)
+    dof = m - (r + nf)
+    sigma = np.sqrt(np.array([rss(R, beta) for R in Rj]) / (dof / N_ACTUATED) / kappa)
     weights = np.ones(N_ACTUATED)
-    w = np.ones(m)
     if method in ("wls", "sdp"):
         weights = 1.0 / np.where(sigma > 0, sigma, 1.0)
-        w = np.tile(weights, n_all)
-    Xw, yw = X * w[:, None], y * w
+    Sw = np.vstack([wj * R for wj, R in zip(weights, Rj)])
+    Xw, yw = Sw[:, :-1], Sw[:, -1]
     A = Xw.T @ Xw
     if ridge is not None:                 # d relative to the data's weight on each β_i: λ dimensionless
         lam, d, target = ridge
-        D = np.zeros(X.shape[1])
+        D = np.zeros(Xw.shape[1])
         D[:r] = lam * np.asarray(d, dtype=float) * np.diag(A)[:r]
         ridge = (1.0, D[:r], np.asarray(target, dtype=float))
-        beta = np.linalg.solve(A + np.diag(D), Xw.T @ yw + D * np.concatenate([target, np.zeros(F.shape[1])]))
+        beta = np.linalg.solve(A + np.diag(D), Xw.T @ yw + D * np.concatenate([target, np.zeros(nf)]))
     else:
-        beta, _ = _ls(Xw, yw)
-    res_w = yw - Xw @ beta
-    s2 = float(res_w @ res_w) / dof / kappa
+        beta, *_ = np.linalg.lstsq(Xw, yw, rcond=None)
+    s2 = sum(wj**2 * rss(R, beta) for wj, R in zip(weights, Rj)) / dof / kappa
     cov = s2 * np.linalg.inv(A)
     if method != "ols":
         cond = float(np.linalg.cond(Xw[:, :r]))
     solve_time = time.perf_counter() - t0
     std = np.sqrt(np.diag(cov))
-    offsets = beta[r:].reshape(-1, N_ACTUATED) if F.shape[1] else None
+    offsets = beta[r:].reshape(-1, N_ACTUATED) if nf else None
+    full = beta
     beta, std = beta[:r], std[:r]
     params, desc = None, "numpy.linalg.lstsq" if ridge is None else "ridge least squares toward the prior"
     if method == "sdp":
         zero = [N_BODY_PARAMETERS * k + 2 for k in translating_links(arm)] if symmetric_links else []
-        params, u, solve_time, desc = _sdp(arm, bp, Wb, y, w, terms, eps, regularization,
+        params, u, solve_time, desc = _sdp(arm, bp, Sw[:, :r], yw, np.ones(len(yw)), terms, eps, regularization,
                                            extended_parameters(arm, bp.extra) if prior is None
-                                           else np.asarray(prior, dtype=float), solver, zero, free=F, ridge=ridge)
+                                           else np.asarray(prior, dtype=float), solver, zero,
+                                           free=Sw[:, r:r + nf] if nf else None, ridge=ridge,
+                                           reg_scale=regularization_scale(arm, bp, groups), rows=m)
         beta = bp.beta(params)
-        offsets = u.reshape(-1, N_ACTUATED) if F.shape[1] else None
-    tau_hat = (Wb @ beta + (F @ offsets.ravel() if offsets is not None else 0.0)).reshape(-1, N_ACTUATED)
-    return Fit(method, bp, beta, std, params, sigma, relative_errors(y.reshape(-1, N_ACTUATED), tau_hat), cond, rank,
-               solve_time, n_all, desc, weights, offsets)
+        offsets = u.reshape(-1, N_ACTUATED) if nf else None
+        full = np.concatenate([beta, u]) if nf else beta
+    errors = np.sqrt(np.array([rss(R, full) for R in Rj]) / yy)
+    return Fit(method, bp, beta, std, params, sigma, errors, cond, rank, solve_time, n_all, desc, weights, offsets)
+
+
+def regularization_scale(arm: PSM, bp: BaseParameters, groups: Sequence[Samples]) -> np.ndarray:
+    """Per extended parameter, the factor of its deviation from the prior in the SDP's regularisation:
+    1 for the arm's own parameters (body parameters, the four actuation terms), and for an extra friction
+    term of joint j the RMS of its φ over the samples (so its penalty is that of the force it makes, in
+    N·m or N, independent of the coefficient's unit: a q̄⁴ coefficient of the insertion in N/m⁴ would
+    otherwise be pulled to zero by the regularisation alone)."""
+    p = len(arm.parameters)
+    out = np.ones(p + N_ACTUATED * len(bp.extra))
+    if not bp.extra:
+        return out
+    q = np.vstack([g.qbar for g in groups])
+    v = np.vstack([g.qbar_d for g in groups])
+    for k, t in enumerate(bp.extra):
+        rms = np.sqrt(np.mean(friction.basis(t, q, v, np.zeros_like(v)) ** 2, axis=0))
+        for j in range(N_ACTUATED):
+            out[p + len(bp.extra) * j + k] = rms[j] if rms[j] > 0 else 1.0
+    return out
 
 
 def _offset_columns(counts: Sequence[int]) -> np.ndarray:
@@ -289,7 +362,7 @@ def _bounds(arm: PSM, bp: BaseParameters, terms: Sequence[str]) -> tuple[list[in
         where: dict[str, int] = {}
         for t in ACTUATION_TERMS:
             i = nb + len(ACTUATION_TERMS) * j + ACTUATION_TERMS.index(t)
-            if t not in basic:
+            if t not in basic or i not in bp.columns:         # not fitted, or not this joint's (joint-qualified)
                 zero.append(i)
             elif t in ("armature", "coulomb", "viscous"):       # the package's Actuation requires these ≥ 0
                 nonneg.append(i)
@@ -298,7 +371,11 @@ def _bounds(arm: PSM, bp: BaseParameters, terms: Sequence[str]) -> tuple[list[in
             else:
                 where[t] = i
         for k, t in enumerate(bp.extra):
-            where[t] = p + len(bp.extra) * j + k
+            i = p + len(bp.extra) * j + k
+            if i in bp.columns:
+                where[t] = i
+            else:                                  # a term other joints have, not this one (joint-qualified)
+                zero.append(i)
         law = [t for t in _VELOCITY_LAW if t in where]
         if not law:
             continue
@@ -315,8 +392,10 @@ def _bounds(arm: PSM, bp: BaseParameters, terms: Sequence[str]) -> tuple[list[in
 def _sdp(arm: PSM, bp: BaseParameters, Wb: np.ndarray, y: np.ndarray, w: np.ndarray, terms: Sequence[str],
          eps: float, lam: float, prior: np.ndarray, solver: str,
          zero: Sequence[int] = (), *, free: np.ndarray | None = None,
-         ridge: tuple[float, np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray, float, str]:
-    """The physically consistent fit: see :func:`identify`. Returns (π̂, the free columns' values,
+         ridge: tuple[float, np.ndarray, np.ndarray] | None = None,
+         reg_scale: np.ndarray | None = None, rows: int | None = None) -> tuple[np.ndarray, np.ndarray, float, str]:
+    """The physically consistent fit: see :func:`identify`. ``reg_scale`` (p,): the regularisation is
+    ``lam Σ_i (reg_scale_i (π_i − prior_i))²`` (default all 1; :func:`regularization_scale`). Returns (π̂, the free columns' values,
     solve time, solver text). ``free`` (3 M, f): columns with unconstrained coefficients (own offsets).
 
     π is the extended parameter vector (:func:`~dvrk_model.identify.base.extended_names`). If the
@@ -330,7 +409,7 @@ def _sdp(arm: PSM, bp: BaseParameters, Wb: np.ndarray, y: np.ndarray, w: np.ndar
     nf = 0 if free is None else free.shape[1]
     Q, R = qr(np.hstack([Wb, free]) * w[:, None] if nf else Wb * w[:, None], mode="economic")
     z = Q.T @ (y * w)
-    rows = len(y)
+    rows = len(y) if rows is None else rows         # the data's rows (Wb, y may be an R factor of them)
     p = bp.E.shape[1]
     u = cp.Variable(nf) if nf else None
     if len(prior) != p:
@@ -349,7 +428,8 @@ def _sdp(arm: PSM, bp: BaseParameters, Wb: np.ndarray, y: np.ndarray, w: np.ndar
     r = bp.E.shape[0]
     fitted = R[:, :r] @ bp.E @ pi + (R[:, r:] @ u if nf else 0)
     data = cp.sum_squares(fitted - z) / rows
-    reg = lam * cp.sum_squares(pi - prior)
+    sc = np.ones(p) if reg_scale is None else np.asarray(reg_scale, dtype=float)
+    reg = lam * cp.sum_squares(cp.multiply(sc, pi - prior))
     if ridge is not None:
         rl, rd, rt = ridge
         reg = reg + rl * cp.sum(cp.multiply(np.asarray(rd, dtype=float), cp.square(bp.E @ pi - rt))) / rows
