@@ -16,10 +16,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 MODEL = ROOT / "docs" / "model.md"
 
-#: owned by other engineers this round (identification, friction, simulation, MuJoCo; the kernels): they
-#: replace their own citations
-NOT_YET = ("dvrk_model/identify/", "scripts/identify_dvrk.py", "dvrk_model/friction.py", "dvrk_model/simulate/",
-           "dvrk_model/mujoco/")
+#: folders exempt from the search (none: every file of the repository points to docs/model.md)
+NOT_YET: tuple[str, ...] = ()
 #: the name of the missing file, assembled so that this file does not cite it
 MISSING = "SP" + "EC"
 CITATION = re.compile(rf"\b{MISSING}\b")
@@ -89,3 +87,17 @@ def test_every_pointer_names_a_section_of_model_md(name):
         for a, b in re.findall(r"§(\d+)(?:–§(\d+))?", m.group(1)):
             for k in range(int(a), int(b or a) + 1):
                 assert k in sections, f"{name}: {m.group(0)!r} names §{k}, which docs/model.md does not have"
+
+
+#: notes kept outside the repository (the project's reference summaries of the dVRK's files), assembled so
+#: that this file does not cite them
+OUTSIDE = re.compile("ref/dvrk-" + r"[a-z-]+\.md|shared/" + "ref/")
+
+
+def test_no_file_cites_the_reference_notes_outside_the_repository():
+    """The arm files, docstrings and tests name the public dVRK files themselves (sawIntuitiveResearchKit,
+    jhu-dvrk, WPI-AIM), not notes that are not in the repository."""
+    found = [f"{name}:{k}: {line.strip()}" for name in _tracked_files() if not name.startswith("tests/data/")
+             for k, line in enumerate((ROOT / name).read_text(encoding="utf-8", errors="replace").splitlines(), 1)
+             if OUTSIDE.search(line)]
+    assert not found, f"{len(found)} citations of notes outside the repository, e.g. {found[0]}"

@@ -3,7 +3,7 @@
 Source: docs/model.md §10–§12; Gautier 1990 (base parameters by QR with column pivoting);
 Wensing, Kim, Slotine 2017 (physical consistency as LMIs on the pseudo-inertia);
 Swevers et al. 1997 (Fourier excitation); Wang et al., RA-L 4(4) 2019 (the WPI-AIM
-package whose data format and processing are the defaults here, ``ref/dvrk-psm.md`` §3–§4).
+package whose data format and processing are the defaults here: WPI-AIM/dvrk_psm_dynamics_identification).
 
 Pipeline
 --------

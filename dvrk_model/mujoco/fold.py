@@ -69,7 +69,7 @@ class Part:
 
 @dataclass(frozen=True)
 class Folding:
-    """The folded tree of ``arm``: three carriers (the polar R-R-P chain of SPEC §6) and the parts.
+    """The folded tree of ``arm``: three carriers (the polar R-R-P chain of docs/model.md §6) and the parts.
 
     ``carrier_frames`` (3, 4, 4): frame of carrier j at home in DH frame 0; carrier j turns
     (slides) about (along) the polar chain's joint axis j, so its motion is polar frame j's.
@@ -274,7 +274,7 @@ def fold(arm: PSM, formulation: str = "folded") -> Folding:
     """The folded tree of ``arm``: every body placed on the polar R-R-P chain exactly where it can be.
 
     Each body's motion (its DH frame over :data:`_SAMPLES` poses within the limits) is compared
-    with the three carriers' (the polar chain's frames, SPEC §6), in this order: rigid on a
+    with the three carriers' (the polar chain's frames, docs/model.md §6), in this order: rigid on a
     carrier; the same up to a constant translation ("moved"); the point reflection of a rigid
     motion ("reflected"); orientation of one carrier and position of a point of another
     ("rotation" + "translation", when the kinetic energy's cross term vanishes); otherwise its own

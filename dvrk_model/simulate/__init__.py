@@ -1,6 +1,6 @@
 """Simulation of the PSM, ``(B̄ + I_a) q̄̈ = τ̄ − f(q̄̇) − C̄ q̄̇ − ḡ``, under a controller ``τ̄ = u(t, q̄, q̄̇)``.
 
-Source: SPEC.md §8–§9 (the notes' "simulation block"), §12–§13 (the tree of bodies, joint
+Source: docs/model.md §8–§9 (the notes' "simulation block"), §7 and §10 (the tree of bodies, joint
 friction and rotor inertia); controllers from Siciliano et al., *Robotics: Modelling,
 Planning and Control*, §8.5 (centralized control: PD control with gravity compensation;
 inverse dynamics, i.e. computed-torque, control); the treatment of Coulomb's discontinuity
@@ -15,7 +15,7 @@ State and units
 Gravity is the plant's ``g0`` (m/s², frame 0, default :data:`dvrk_model.psm.DEFAULT_G0`).
 
 The plant is :meth:`PSM.forward_dynamics` of the arm that is passed, every body of its tree
-reduced by virtual work (SPEC §12), with each actuated joint's rotor inertia ``I_a`` and
+reduced by virtual work (docs/model.md §8), with each actuated joint's rotor inertia ``I_a`` and
 friction ``f(q̄̇) = f_c sign(q̄̇) + f_v q̄̇ + f_o`` (:class:`dvrk_model.psm.Actuation`, zero
 unless given): it inverts :meth:`PSM.actuator_forces`.
 
