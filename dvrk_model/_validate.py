@@ -285,7 +285,8 @@ def batch_shape(**arrays: tuple[np.ndarray, int]) -> tuple[int, ...]:
         raise ValueError(f"batch shapes do not broadcast: {desc}") from None
 
 
-def check_batch(what: str, batch: Sequence[int], out_per_state: int = 0, arguments: str = "") -> int:
+def check_batch(what: str, batch: Sequence[int], out_per_state: int = 0, arguments: Any = "",
+                limits: tuple[float, float] | None = None) -> int:
     """The number of states of the batch shape ``batch``, or ``ValueError`` (one line) if it exceeds
     the limit ``batch_states``, or if the result it implies (``out_per_state`` float64 entries per state)
     exceeds ``batch_bytes`` (:mod:`dvrk_model._limits`; each raised by its environment variable).
@@ -293,11 +294,15 @@ def check_batch(what: str, batch: Sequence[int], out_per_state: int = 0, argumen
     ``what`` names the call (``"PSM.rnea"``), ``arguments`` where the batch comes from (``"qbar (100000, 1),
     qbar_d (1, 10000)"``: the shapes were broadcast; a single name: that argument's own batch). Only the
     shape is read: nothing is allocated, so the refusal takes microseconds whatever the size.
+    ``arguments`` may be a callable that returns that text (built only for a refusal); ``limits`` the two
+    limits' current values, ``(batch_states, batch_bytes)``, when the caller has read them already.
     """
     states = math.prod(int(s) for s in batch)
-    if states <= limit_value("batch_states") and (
-            not out_per_state or states * int(out_per_state) * 8 <= limit_value("batch_bytes")):
+    max_states, max_bytes = limits if limits is not None else (limit_value("batch_states"), limit_value("batch_bytes"))
+    if states <= max_states and (not out_per_state or states * int(out_per_state) * 8 <= max_bytes):
         return states                                    # the common case: no message to build
+    if callable(arguments):
+        arguments = arguments()
     shape = tuple(int(s) for s in batch)
     if not arguments:
         where = f"{what}: the batch of shape {shape}"
@@ -312,10 +317,11 @@ def check_batch(what: str, batch: Sequence[int], out_per_state: int = 0, argumen
     return states
 
 
-def _check_own_batch(what: str, name: str, shape: tuple[int, ...], core_ndim: int, out_per_state: int) -> None:
+def _check_own_batch(what: str, name: str, shape: tuple[int, ...], core_ndim: int, out_per_state: int,
+                     limits: tuple[float, float] | None = None) -> None:
     if len(shape) >= core_ndim:
         lead = shape[: len(shape) - core_ndim]
-        check_batch(what, lead, out_per_state, name)
+        check_batch(what, lead, out_per_state, name, limits)
 
 
 def batched_states(what: str, m: int, out_per_state: int = 0, *, optional: bool = False,
@@ -334,15 +340,24 @@ def batched_states(what: str, m: int, out_per_state: int = 0, *, optional: bool 
     ...
     ValueError: f: the batch of q, shape (1000000000,): states = 1000000000 exceeds the limit of 10000000 (states in one batched call, after broadcasting the arguments' batch shapes); set the environment variable DVRK_MODEL_MAX_BATCH_STATES to raise it
     """
+    limits = (limit_value("batch_states"), limit_value("batch_bytes"))       # read once per call
     first = next(iter(arrays), None)
-    out = {k: None if (optional and v is None and k != first) else
-           as_float_array(k, v, (m,), batch=True, batch_of=what, out_per_state=out_per_state)
-           for k, v in arrays.items()}
+    out: dict[str, Any] = {}
+    for k, v in arrays.items():
+        if optional and v is None and k != first:
+            out[k] = None
+            continue
+        if isinstance(v, np.ndarray):                   # its own batch, before it is converted or scanned
+            _check_own_batch(what, k, v.shape, 1, out_per_state, limits)
+        arr = as_float_array(k, v, (m,), batch=True)
+        if not isinstance(v, np.ndarray):               # a sequence: its batch once it has a shape
+            _check_own_batch(what, k, arr.shape, 1, out_per_state, limits)
+        out[k] = arr
     given = {k: (v, 1) for k, v in out.items() if v is not None}
     if len(given) > 1:
         batch = batch_shape(**given)
         check_batch(what, batch, out_per_state,
-                    ", ".join(f"{k} {v.shape[:-1]}" for k, (v, _) in given.items()))
+                    lambda: ", ".join(f"{k} {v.shape[:-1]}" for k, (v, _) in given.items()), limits)
     return out
 
 

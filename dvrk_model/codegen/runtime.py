@@ -254,6 +254,13 @@ class GeneratedDynamics:
         return self._gen._evaluate(getattr(self._gen, "_" + name), shape, self._p, *states)
 
     def _batch(self, name: str, shape: tuple[int, ...], states: Sequence[Any]) -> np.ndarray:
+        s0 = states[0]
+        if (type(s0) is np.ndarray and s0.ndim == 2 and s0.dtype == np.float64 and s0.flags.c_contiguous
+                and all(type(x) is np.ndarray and x.shape == s0.shape and x.dtype == np.float64
+                        and x.flags.c_contiguous for x in states)):   # the common case: (N, 3) arrays as they are
+            out = np.empty((s0.shape[0], math.prod(shape)))
+            return self._checked(name, getattr(self._ext, name + "_batch")(out, *states), out, s0.shape[0]).reshape(
+                s0.shape[:1] + shape)
         xs = [np.asarray(s, dtype=float) for s in states]
         shapes = [x.shape[:-1] for x in xs]
         batch = shapes[0] if all(b == shapes[0] for b in shapes) else np.broadcast_shapes(*shapes)
@@ -267,13 +274,16 @@ class GeneratedDynamics:
             else:
                 flat.append(np.ascontiguousarray(np.broadcast_to(x, batch + (N_ACTUATED,))).reshape(size, N_ACTUATED))
         out = np.empty((size, math.prod(shape)))
-        bad = getattr(self._ext, name + "_batch")(out, *flat)
+        return self._checked(name, getattr(self._ext, name + "_batch")(out, *flat), out, size).reshape(batch + shape)
+
+    def _checked(self, name: str, bad: int, out: np.ndarray, size: int) -> np.ndarray:
+        """``out``, or the error its kernel's count of failed states means."""
         if bad and name in self.finite_checked:     # the kernel counted its states with a non-finite output
             raise OverflowError(f"{name}: a non-finite result at {bad} of {size} states")
         if bad:
             raise ValueError(f"{name}: the mass matrix B̄ + armature is not positive definite at {bad} of "
                              f"{size} states (unphysical parameters)")
-        return out.reshape(batch + shape)
+        return out
 
     def rnea(self, qbar: Any, qbar_d: Any, qbar_dd: Any) -> np.ndarray:
         """Reduced rigid-body inverse dynamics ``τ̄ = B̄ q̄̈ + C̄ q̄̇ + ḡ`` (..., 3): N·m, N·m, N."""
