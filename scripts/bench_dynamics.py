@@ -589,15 +589,10 @@ def _compile(cc: str, sources: list[Path], lib: Path) -> None:
         raise RuntimeError(f"{cc} failed: {(proc.stderr.strip().splitlines() or ['?'])[-1]}")
 
 
-def peak_probe(workdir: Path, *, steps: int = 20_000_000) -> dict[str, Any]:
-    """The machine's measured double-precision rate of one core (GFLOP/s, CPU time), for independent
-    multiply-add chains: scalar code, and vector code of each width the CPU runs (without FMA, as the
-    package's kernels are compiled; and with FMA, the hardware's peak)."""
+def _probe_library(cc: str, workdir: Path) -> tuple[Any, list[tuple[str, str, int, bool]]]:
+    """The peak probe compiled in ``workdir`` (ctypes), and its probes: (name, function, lanes, runs here)."""
     import ctypes
 
-    cc = _compiler()
-    if cc is None:
-        return {"note": "no C compiler: the peak was not measured"}
     src, lib = workdir / "probe.c", workdir / "probe.so"
     src.write_text(_PROBE_C, encoding="utf-8")
     _compile(cc, [src], lib)
@@ -615,12 +610,50 @@ def peak_probe(workdir: Path, *, steps: int = 20_000_000) -> dict[str, Any]:
                    ("avx2 + fma", "probe_avx2_fma", 4, {"avx2", "fma"} <= flags),
                    ("avx512 (8 lanes)", "probe_avx512", 8, "avx512f" in flags),
                    ("avx512 + fma", "probe_avx512_fma", 8, "avx512f" in flags)]
+    for _, fn, _, ok in probes:
+        if ok:
+            f = getattr(dll, fn)
+            f.restype, f.argtypes = ctypes.c_double, [ctypes.c_long, ctypes.POINTER(ctypes.c_double)]
+    return dll, probes
+
+
+#: the head-to-head row that runs the widest mul+add probe (no FMA) among the contenders' rounds
+PROBE_ROW = "peak probe: widest mul+add chains, no FMA"
+
+
+def _probe_call(work: Path, seconds: float = 2e-4) -> tuple[Callable[[], Any], float, str] | None:
+    """A call of the widest mul+add probe (no FMA) lasting about ``seconds``, its flops and the probe's name:
+    timed in the head-to-head's rounds, so that the fraction of the peak is measured under the same
+    conditions as the kernels (a shared machine's load moves both alike)."""
+    import ctypes
+
+    cc = _compiler()
+    if cc is None:
+        return None
+    dll, probes = _probe_library(cc, work)
+    name, fn, width, _ = [p for p in probes if p[3] and "fma" not in p[0]][-1]
+    f, secs = getattr(dll, fn), ctypes.c_double()
+    k = 100_000
+    f(k, ctypes.byref(secs))
+    k = max(1, int(k * seconds / max(secs.value, 1e-9)))
+    return (lambda: f(k, ctypes.byref(secs))), 2.0 * 12 * width * k, name
+
+
+def peak_probe(workdir: Path, *, steps: int = 20_000_000) -> dict[str, Any]:
+    """The machine's measured double-precision rate of one core (GFLOP/s, CPU time), for independent
+    multiply-add chains: scalar code, and vector code of each width the CPU runs (without FMA, as the
+    package's kernels are compiled; and with FMA, the hardware's peak)."""
+    import ctypes
+
+    cc = _compiler()
+    if cc is None:
+        return {"note": "no C compiler: the peak was not measured"}
+    dll, probes = _probe_library(cc, workdir)
     out: dict[str, Any] = {"compiler": cc, "flags": " ".join(CFLAGS), "gflops": {}}
     for name, fn, width, ok in probes:
         if not ok:
             continue
         f = getattr(dll, fn)
-        f.restype, f.argtypes = ctypes.c_double, [ctypes.c_long, ctypes.POINTER(ctypes.c_double)]
         secs = ctypes.c_double()
         k = max(1, steps // width)
         rates = []
@@ -856,6 +889,14 @@ def head_to_head(arm: Any, *, n: int = PEER_N, rounds: int = PEER_ROUNDS, seed: 
         out["notes"].append("CasADi is not installed (pip install 'dvrk-model[bench]'): no CasADi peer")
     except (RuntimeError, OSError) as exc:
         out["notes"].append(f"the CasADi peer could not be built: {exc}")
+    try:
+        probe = _probe_call(work)
+    except (RuntimeError, OSError) as exc:
+        probe = None
+        out["notes"].append(f"the peak probe could not be built: {exc}")
+    if probe is not None:
+        calls[PROBE_ROW] = ("probe", probe[0])
+        out["probe_flops"], out["probe_name"] = probe[1], probe[2]
     if pin_r is not None:
         import pinocchio as pin
 
@@ -908,6 +949,9 @@ def head_to_head(arm: Any, *, n: int = PEER_N, rounds: int = PEER_ROUNDS, seed: 
         out["rows"][name] = {"function": calls[name][0], "median_us": float(np.median(us)),
                              "min_us": float(us.min()), "max_us": float(us.max())}
     out["ops"] = {f: psm_dynamics.OPS[f]["flops_per_state"] for f in ("rnea", "mass_matrix", "regressor")}
+    if PROBE_ROW in times:                       # the probe's rate in these rounds: seconds per call, not per state
+        out["rows"].pop(PROBE_ROW)
+        out["probe_gflops"] = out["probe_flops"] / (float(np.median(times[PROBE_ROW])) * 1e9)
     return out
 
 
@@ -926,9 +970,12 @@ def peer_targets(h2h: dict[str, Any], peak: dict[str, Any]) -> list[dict[str, An
             ratio = peer["median_us"] / mine["median_us"]
             out.append({"target": f"batched {fname}, 1 thread, >= 5x faster per state than the CasADi peer (shared cos/sin)",
                         "ratio": ratio, "met": ratio >= 5})
-        if mine and peak.get("vector"):
-            frac = h2h["ops"][fname] / (mine["median_us"] * 1e3) / peak["vector"]
-            out.append({"target": f"batched {fname}, 1 thread, >= 30% of the measured vector peak (mul+add, no FMA)",
+        vector = h2h.get("probe_gflops") or peak.get("vector")
+        if mine and vector:
+            frac = h2h["ops"][fname] / (mine["median_us"] * 1e3) / vector
+            out.append({"target": f"batched {fname}, 1 thread, >= 30% of the measured vector peak (mul+add, no FMA; "
+                                  "probed in the same rounds)" if h2h.get("probe_gflops") else
+                                  f"batched {fname}, 1 thread, >= 30% of the measured vector peak (mul+add, no FMA)",
                         "ratio": frac, "met": frac >= 0.3})
     mine, today = rows.get(f"PSM().regressor [{best}]"), rows.get("PSM().regressor [scalar]")
     if mine and today:
@@ -1020,9 +1067,10 @@ def format_head_to_head(h2h: dict[str, Any], peak: dict[str, Any]) -> list[str]:
             key = "peer_" + name.split(" ")[1]
             flops = cas.get(key, {}).get("flops")
         rate = ""
-        if flops and peak.get("vector"):
+        vector = h2h.get("probe_gflops") or peak.get("vector")
+        if flops and vector:
             gf = flops / (r["median_us"] * 1e3)
-            rate = f"  {flops} flops: {gf:.2f} GFLOP/s = {100 * gf / peak['vector']:.0f}% of vector peak"
+            rate = f"  {flops} flops: {gf:.2f} GFLOP/s = {100 * gf / vector:.0f}% of vector peak"
         lines.append(f"  {name:<48} {r['median_us']:8.4f}  ({r['min_us']:.4f}–{r['max_us']:.4f}){rate}")
     if cas:
         lines.append("  CasADi operations (after cse): " + "; ".join(
@@ -1033,6 +1081,9 @@ def format_head_to_head(h2h: dict[str, Any], peak: dict[str, Any]) -> list[str]:
     if peak.get("gflops"):
         lines.append("  measured peak of one core (GFLOP/s, independent mul+add chains): "
                      + ", ".join(f"{k} {v:.1f}" for k, v in peak["gflops"].items()))
+    if h2h.get("probe_gflops"):
+        lines.append(f"  the vector peak in these rounds ({h2h['probe_name']}, timed between the contenders): "
+                     f"{h2h['probe_gflops']:.1f} GFLOP/s (the fractions of the peak above and below)")
     for path, worst in h2h.get("paths_vs_scalar", {}).items():
         f = max(worst, key=lambda k: worst[k]["per_state"])
         fb = max(worst, key=lambda k: worst[k]["batch"])
