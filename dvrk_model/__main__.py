@@ -62,10 +62,12 @@ def _usage() -> str:
 
 
 def _arms(argv: Sequence[str]) -> int:
+    from ._validate import quote
     from .arm import available_arms, load_arm
 
-    if argv:
-        print(f"python -m dvrk_model arms: error: takes no arguments; got {' '.join(argv)}", file=sys.stderr)
+    if argv:                                  # each argument quoted: a newline or \r in one stays on this line
+        print(f"python -m dvrk_model arms: error: takes no arguments; got {' '.join(quote(a) for a in argv)}",
+              file=sys.stderr)
         return EXIT_BAD_INPUT
     for name in available_arms():
         arm = load_arm(name)

@@ -1152,6 +1152,17 @@ def test_the_dispatcher_on_random_argument_vectors(monkeypatch, tmp_path):
     _fuzz_dispatcher(monkeypatch, tmp_path, 2 * FUZZ_EXAMPLES)
 
 
+@pytest.mark.parametrize("argv", [["\r", "--arm"], ["a\nb"], ["\u202e"]])
+def test_arms_quotes_the_arguments_it_refuses(argv, capsys):
+    """Found by the slow fuzz: ``arms`` echoed a refused argument raw, so a carriage return or a newline in
+    it split its one-line error in two."""
+    import dvrk_model.__main__ as entry
+
+    assert entry._arms(argv) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "takes no arguments" in err, err
+
+
 @pytest.mark.slow
 def test_many_random_argument_vectors_of_the_dispatcher(monkeypatch, tmp_path):
     _fuzz_dispatcher(monkeypatch, tmp_path, SLOW_FUZZ_EXAMPLES)
