@@ -35,7 +35,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ._validate import SCALE_MAX, as_float_array, batched_states, finite_result
+from ._validate import SCALE_MAX, as_float_array, batched_states, check_batch, finite_result
 from .actuation import ACTUATION_TERMS, TERMS, Actuation, actuation_regressor
 from .arm import Arm, ArmGeometry, Body, Geometry, JointLimits, _number, coupling_matrix, evaluate, load_arm, offsets
 from .dh import Chain, DHRow, Tree, frame_jacobian
@@ -191,6 +191,7 @@ class PSM:
         #: the compiled single-state kernels when the extension evaluates (each returns None unless every
         #: argument is one finite state and the result is finite: then the validated path runs), else None
         self._single_state = getattr(self._evaluator, "single", None)
+        self._all_finite = getattr(self._evaluator, "all_finite", None)
 
     # ---- construction helpers -------------------------------------------------------------
     @staticmethod
@@ -446,7 +447,19 @@ class PSM:
     def _states(self, what: str, out: int, **arrays: Any) -> dict[str, np.ndarray]:
         """Validate q̄-space arrays (..., m) for the call ``what`` with ``out`` result entries per state: their
         batch shapes must broadcast and the broadcast batch be within the batch limits (ValueError names
-        them; :func:`~dvrk_model._validate.batched_states`, checked before anything is allocated)."""
+        them; :func:`~dvrk_model._validate.batched_states`, checked before anything is allocated).
+
+        The common batch — (N, m) float64 C-contiguous arrays of one shape — is checked finite by the
+        compiled extension in one pass (and its size against the limits); anything else, or a non-finite
+        entry, takes the general path, which names what is wrong."""
+        if self._all_finite is not None:
+            vals = tuple(arrays.values())
+            v0 = vals[0]
+            if (type(v0) is np.ndarray and v0.ndim == 2 and v0.shape[1] == self._m
+                    and all(type(x) is np.ndarray and x.shape == v0.shape for x in vals)
+                    and self._all_finite(*vals) is True):
+                check_batch(what, v0.shape[:1], out)
+                return dict(arrays)
         return batched_states(what, self._m, out, **arrays)
 
     def _finite(self, what: str, compute: Any, states: dict[str, np.ndarray], checked: Any = None) -> np.ndarray:

@@ -310,3 +310,21 @@ def test_prefix_tree_regressor_on_every_path():
         for path in PATHS:
             got = _on_path(path, lambda: arm.regressor(st["q"], st["qd"], st["qdd"]))
             assert _worst(got, ref) <= SIMD_RTOL, f"{path}, N = {n}"
+
+
+@needs_ext
+def test_all_finite_arrays_is_numpys_isfinite_on_plain_arrays():
+    """The extension's one-pass finiteness check (PSM's validation of plain (N, 3) float64 states) against
+    ``np.isfinite(x).all()``: NaN, ±inf and the largest finite numbers at random places (seeded); and None
+    (the general path) for anything that is not an exact C-contiguous float64 ndarray."""
+    rng = np.random.default_rng(SEED + 8)
+    special = (np.nan, np.inf, -np.inf, np.finfo(float).max, -np.finfo(float).max, np.finfo(float).tiny, 5e-324, -0.0)
+    for _ in range(200):
+        xs = [rng.uniform(-1, 1, (int(rng.integers(1, 40)), 3)) for _ in range(int(rng.integers(1, 4)))]
+        for x in xs:
+            if rng.random() < 0.3:
+                x.flat[int(rng.integers(x.size))] = special[int(rng.integers(len(special)))]
+        assert EXT.all_finite_arrays(*xs) is all(bool(np.isfinite(x).all()) for x in xs)
+    q = np.zeros((4, 3))
+    for other in (q.astype(np.float32), q[:, ::-1], q.T.copy().T, [[0.0, 0.0, 0.0]], np.ma.masked_array(q), q.astype(">f8")):
+        assert EXT.all_finite_arrays(q, other) is None, type(other)

@@ -65,6 +65,8 @@ class Generated:
         self.compiled = self._gen.compiled
         #: the functions whose batched kernel checks its result (see the runtime's ``finite_checked``)
         self.finite_checked = self._gen.finite_checked
+        #: one C pass of finiteness over plain float64 states, or None (see the runtime's ``all_finite``)
+        self.all_finite = self._gen.all_finite
         #: the compiled single-state kernels (or None): see :class:`dvrk_model.evaluators.Evaluator`
         self.single = self._gen.single
 

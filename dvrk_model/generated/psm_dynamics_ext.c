@@ -35,7 +35,7 @@
 
 #include "psm_dynamics.c"
 
-#define PSM_SOURCE_SHA256 "36ff5dc92f1bfcae50a72670e337d1fd97f71155ec8a4d578401fbc097ef50a1"
+#define PSM_SOURCE_SHA256 "2ab156b5d75595e854435e7524851901a42197298eb39b2738ea1718f0bf5fa4"
 
 /* ---- the vectorised batched kernels (psm_dynamics_simd.c), one copy per vector path ----------
  * baseline: the compiler's default target (SSE2 on x86-64; the portable vector code elsewhere);
@@ -916,7 +916,35 @@ static PyObject *simd_paths(PyObject *mod, PyObject *unused)
     }
 }
 
+/* all_finite_arrays(a, b, ...): True if every argument is an exact, aligned, native, C-contiguous float64
+ * ndarray and all their entries are finite; False if they are such arrays and one entry is not; None if an
+ * argument is anything else (the caller then validates it the general way). One pass, no allocation. */
+static PyObject *all_finite_arrays(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
+{
+    Py_ssize_t k;
+    int finite = 1;
+    (void)mod;
+    for (k = 0; k < nargs; ++k) {
+        PyArrayObject *a;
+        if (!PyArray_CheckExact(args[k]))
+            Py_RETURN_NONE;
+        a = (PyArrayObject *)args[k];
+        if (PyArray_TYPE(a) != NPY_DOUBLE || !PyArray_IS_C_CONTIGUOUS(a) || !PyArray_ISALIGNED(a)
+            || !PyArray_ISNOTSWAPPED(a))
+            Py_RETURN_NONE;
+    }
+    for (k = 0; k < nargs && finite; ++k) {
+        PyArrayObject *a = (PyArrayObject *)args[k];
+        finite = all_finite((const double *)PyArray_DATA(a), (long)PyArray_SIZE(a));
+    }
+    if (finite)
+        Py_RETURN_TRUE;
+    Py_RETURN_FALSE;
+}
+
 static PyMethodDef module_methods[] = {
+    {"all_finite_arrays", (PyCFunction)(void (*)(void))all_finite_arrays, METH_FASTCALL,
+     "True if every argument (exact C-contiguous float64 ndarrays) is finite, False if not, None for other inputs."},
     {"set_simd", set_simd, METH_O, "Vector path of the batched calls: auto, scalar, baseline, avx2, avx512."},
     {"get_simd", get_simd, METH_NOARGS, "The vector path of the batched calls."},
     {"simd_paths", simd_paths, METH_NOARGS, "The vector paths this CPU and build can run."},
