@@ -478,18 +478,17 @@ def ops_rows(rows: list[Row], machine: dict[str, Any], cores: int, ext: Any) -> 
         return []
     peak = cpu_peak(machine)
     n = max((r.n for r in rows), default=0)
-    threads = 1
-    if ext is not None:                        # the extension's rule: threads once n >= 2 min_batch_per_thread
-        from dvrk_model.codegen import MIN_BATCH_PER_THREAD
+    from dvrk_model.codegen import MIN_BATCH_PER_THREAD, MIN_BATCH_PER_THREAD_OF
 
-        if n >= 2 * MIN_BATCH_PER_THREAD:
-            threads = min(ext.get_num_threads(), n // MIN_BATCH_PER_THREAD)
+    def threads_of(fname: str) -> int:               # the extension's rule: threads once n >= 2 min_batch
+        m = MIN_BATCH_PER_THREAD_OF.get(fname, MIN_BATCH_PER_THREAD)
+        return min(ext.get_num_threads(), n // m) if ext is not None and n >= 2 * m else 1
     out = []
     for fname in ("rnea", "mass_matrix", "regressor", "forward_dynamics"):
         ops = psm_dynamics.OPS[fname]
         row = {"function": fname, "flops_per_state": ops["flops_per_state"], "trig_per_state": ops["per_state"]["trig"],
                "flops_per_arm": sum(ops["per_arm"][k] for k in ("add", "mul", "div"))}
-        for kind, nthreads in (("batched", threads), ("batched, 1 thread", 1)):
+        for kind, nthreads in (("batched", threads_of(fname)), ("batched, 1 thread", 1)):
             name = _default_name(rows, fname, kind)
             r = _lookup(rows, name, n) if name else None
             if r is None:
@@ -998,12 +997,14 @@ def thread_crossover(arm: Any, *, rounds: int = PEER_ROUNDS, seed: int = 0) -> d
     """Wall time per state of the batched rnea and regressor on the default vector path with one thread
     and with two (threads forced from any size), medians of interleaved rounds: where a second thread
     starts to pay, beside the extension's rule (threads from 2 × ``MIN_BATCH_PER_THREAD`` states on)."""
-    from dvrk_model.codegen import MIN_BATCH_PER_THREAD, compiled_status
+    from dvrk_model.codegen import MIN_BATCH_PER_THREAD, MIN_BATCH_PER_THREAD_OF, compiled_status
 
     ext, why = compiled_status()
     if ext is None or (os.cpu_count() or 1) < 2:
         return {"note": f"not measured: {why or 'one core'}"}
-    out: dict[str, Any] = {"min_batch_per_thread": MIN_BATCH_PER_THREAD, "path": ext.get_simd(), "rows": []}
+    out: dict[str, Any] = {"min_batch_per_thread": {f: MIN_BATCH_PER_THREAD_OF.get(f, MIN_BATCH_PER_THREAD)
+                                                    for f in ("rnea", "regressor")},
+                           "path": ext.get_simd(), "rows": []}
     old_threads = ext.get_num_threads()
     try:
         ext.set_min_batch_per_thread(1)
@@ -1026,7 +1027,7 @@ def thread_crossover(arm: Any, *, rounds: int = PEER_ROUNDS, seed: int = 0) -> d
                                     "speedup": one / two})
     finally:
         ext.set_num_threads(old_threads)
-        ext.set_min_batch_per_thread(out["min_batch_per_thread"])
+        ext.set_min_batch_per_thread(0)                    # each kernel's default again
     for fname in ("rnea", "regressor"):
         pays = [r["n"] for r in out["rows"] if r["function"] == fname and r["speedup"] >= 1.1]
         out[f"{fname}_pays_from"] = min(pays) if pays else None
@@ -1043,13 +1044,14 @@ def format_threads(th: dict[str, Any]) -> list[str]:
     for r in th["rows"]:
         lines.append(f"  {r['function']:<10} N = {r['n']:>6,}: 1 thread {r['us_1_thread']:.4f}, "
                      f"2 threads {r['us_2_threads']:.4f}  ({r['speedup']:.2f}×)")
-    rule = 2 * th["min_batch_per_thread"]
+    rules = th["min_batch_per_thread"]
+    if not isinstance(rules, dict):                     # a run of an older benchmark
+        rules = {"rnea": rules, "regressor": rules}
     for fname in ("rnea", "regressor"):
         n = th.get(f"{fname}_pays_from")
-        lines.append(f"  {fname}: a second thread gains ≥ 10 % from N = {n:,}" if n else
-                     f"  {fname}: a second thread gains < 10 % at every size tried")
-    lines.append(f"  the extension's rule: two threads from N = {rule:,} (MIN_BATCH_PER_THREAD = "
-                 f"{th['min_batch_per_thread']:,})")
+        lines.append((f"  {fname}: a second thread gains ≥ 10 % from N = {n:,}" if n else
+                      f"  {fname}: a second thread gains < 10 % at every size tried")
+                     + f"; the extension's rule: two threads from N = {2 * rules[fname]:,}")
     return lines
 
 

@@ -382,7 +382,7 @@ def test_extension_threads_give_bitwise_identical_results():
                 assert np.array_equal(a, b), f"{name}: 1 thread and {k} threads differ"
     finally:
         EXT.set_num_threads(old)
-        EXT.set_min_batch_per_thread(codegen.MIN_BATCH_PER_THREAD)
+        EXT.set_min_batch_per_thread(0)
     with pytest.raises(ValueError, match="threads must be in"):
         EXT.set_num_threads(0)
 

@@ -162,8 +162,7 @@ def test_threads_give_bitwise_identical_results(arm):
                 assert np.array_equal(a, b), f"{name} on {path}: 1 and 2 threads differ"
     finally:
         EXT.set_num_threads(old)
-        from dvrk_model.codegen import MIN_BATCH_PER_THREAD
-        EXT.set_min_batch_per_thread(MIN_BATCH_PER_THREAD)
+        EXT.set_min_batch_per_thread(0)
 
 
 _CHILD = r"""

@@ -10,7 +10,7 @@ from ..model import N_ACTUATED
 from ..parameter_layout import parameter_units
 from .generator import _Code, _definition, _Kernel, _state_symbols
 from .python_printer import template
-from .runtime import MIN_BATCH_PER_THREAD
+from .runtime import MIN_BATCH_PER_THREAD, MIN_BATCH_PER_THREAD_OF
 
 __all__ = ["c_sources", "ext_source"]
 
@@ -231,6 +231,8 @@ def _ext_source(codes: Sequence[_Code], source_sha: str) -> str:
                     (f'    {{"{name}_batch", (PyCFunction)(void (*)(void))K_{name}_batch, METH_FASTCALL, '
                     f'"{name} on a batch: (out, states...)."}},')]
     head = (template("ext_head.c.in").replace("KERNEL_CONSTANTS", "\n".join(consts)).replace("KERNEL_CASES", "\n".join(cases))
+            .replace("MIN_BATCH_DEFAULT_OF", ", ".join(str(MIN_BATCH_PER_THREAD_OF.get(c.kernel.name, MIN_BATCH_PER_THREAD))
+                                                       for c in codes))
             .replace("MIN_BATCH_DEFAULT", str(MIN_BATCH_PER_THREAD)))
     head = head.replace('#include "psm_dynamics.c"\n',
                         f'#include "psm_dynamics.c"\n\n#define PSM_SOURCE_SHA256 "{source_sha}"\n')

@@ -23,7 +23,7 @@ from ..model import N_ACTUATED, psm_bodies
 from ..newton_euler import N_BODY_PARAMETERS
 from ..parameter_layout import G0_NAMES, GEOMETRY_NAMES
 
-__all__ = ["FORMAT", "GENERATED_DIR", "GENERATED_FILES", "MIN_BATCH_PER_THREAD", "SIMD_PATHS", "TREE",
+__all__ = ["FORMAT", "GENERATED_DIR", "GENERATED_FILES", "MIN_BATCH_PER_THREAD", "MIN_BATCH_PER_THREAD_OF", "SIMD_PATHS", "TREE",
            "GeneratedDynamics", "compiled_status", "default_threads", "params_of", "simd_path"]
 
 #: The body set the committed code is generated for (:func:`dvrk_model.model.psm_bodies`).
@@ -32,8 +32,12 @@ TREE = "dvrk"
 FORMAT = 2
 GENERATED_DIR = Path(__file__).resolve().parent.parent / "generated"
 GENERATED_FILES = ("psm_dynamics.py", "psm_dynamics.c", "psm_dynamics.h", "psm_dynamics_ext.c", "psm_dynamics_simd.c")
-#: default states per thread before a batch is split (the measured crossover, docs/benchmark.md)
-MIN_BATCH_PER_THREAD = 1024
+#: default states per thread before a batch is split: threads from 2 × this many states (the measured
+#: crossover of scripts/bench_dynamics.py's "Threads" part, docs/benchmark.md: with the vector kernels a
+#: second thread pays for rnea only from ~16 000 states, for the regressor, whose output is 2.2 KB per state,
+#: from ~2 000), per kernel in :data:`MIN_BATCH_PER_THREAD_OF`, this value for the others
+MIN_BATCH_PER_THREAD = 8192
+MIN_BATCH_PER_THREAD_OF = {"regressor": 1024}
 _MODULE = "dvrk_model.generated.psm_dynamics"
 _EXTENSION = "dvrk_model.generated._psm_dynamics"
 #: Probe geometry (generic: no special angle) at which the recorded rows are compared with the definition.

@@ -14,7 +14,7 @@
  *                         of states that failed (forward_dynamics: B + armature not positive definite).
  *
  * set_num_threads(k), get_num_threads(), set_min_batch_per_thread(n): threads are used when
- * n >= 2 * min_batch_per_thread (then at most n / min_batch_per_thread of them).
+ * n >= 2 * min_batch (then at most n / min_batch of them), min_batch per kernel unless set (0: the defaults).
  * set_simd(name), get_simd(), simd_paths(): the vector path of the batched calls ("auto", the best
  * this CPU runs, at import; "scalar", "baseline", "avx2", "avx512" as available).
  */
@@ -35,7 +35,7 @@
 
 #include "psm_dynamics.c"
 
-#define PSM_SOURCE_SHA256 "2ab156b5d75595e854435e7524851901a42197298eb39b2738ea1718f0bf5fa4"
+#define PSM_SOURCE_SHA256 "d16c063c6b1c459b7f321d5ec1ffa4c7a88ba2e373976acb8f3a1311f8138563"
 
 /* ---- the vectorised batched kernels (psm_dynamics_simd.c), one copy per vector path ----------
  * baseline: the compiler's default target (SSE2 on x86-64; the portable vector code elsewhere);
@@ -175,7 +175,10 @@ static const psm_block_fn *simd_blocks(int path)
 #define PSM_MAX_THREADS 256
 
 static int n_threads = 1;
-static long min_batch_per_thread = 1024;
+/* states per thread before a batch is split, per kernel (in the kernels' order; the measured crossovers),
+ * unless set_min_batch_per_thread(k) set one value for all (0 returns to these) */
+static const long min_batch_default_of[] = {8192, 8192, 8192, 8192, 8192, 1024, 8192, 8192};
+static long min_batch_per_thread = 0;
 
 /* 1: x holds one finite state read from o; 0: o is not one finite state. */
 static int read_state(PyObject *o, double x[PSM_NQ])
@@ -402,10 +405,11 @@ static void *worker(void *arg)
 }
 #endif
 
-static int threads_for(long n)
+static int threads_for(long n, int kernel)
 {
-    long t = n / (min_batch_per_thread > 0 ? min_batch_per_thread : 1);
-    if (!PSM_HAVE_THREADS || n_threads <= 1 || n < 2 * min_batch_per_thread)
+    const long m = min_batch_per_thread > 0 ? min_batch_per_thread : min_batch_default_of[kernel];
+    long t = n / (m > 0 ? m : 1);
+    if (!PSM_HAVE_THREADS || n_threads <= 1 || n < 2 * m)
         return 1;
     return (int)(t < n_threads ? t : n_threads);
 }
@@ -413,7 +417,7 @@ static int threads_for(long n)
 /* Evaluate states [0, n) of job, on threads_for(n) threads (contiguous blocks, joined in order). */
 static long run_batch(Job *job, long n)
 {
-    int t = threads_for(n), w;
+    int t = threads_for(n, job->kernel), w;
     long bad = 0;
     if (t <= 1) {
         job->i0 = 0;
@@ -847,8 +851,8 @@ static PyObject *set_min_batch_per_thread(PyObject *mod, PyObject *arg)
     (void)mod;
     if (k == -1 && PyErr_Occurred())
         return NULL;
-    if (k < 1) {
-        PyErr_Format(PyExc_ValueError, "min_batch_per_thread must be >= 1; got %ld", k);
+    if (k < 0) {
+        PyErr_Format(PyExc_ValueError, "min_batch_per_thread must be >= 1 (or 0: each kernel's default); got %ld", k);
         return NULL;
     }
     min_batch_per_thread = k;
@@ -950,7 +954,7 @@ static PyMethodDef module_methods[] = {
     {"simd_paths", simd_paths, METH_NOARGS, "The vector paths this CPU and build can run."},
     {"set_num_threads", set_num_threads, METH_O, "Threads for large batches (1: none)."},
     {"get_num_threads", get_num_threads, METH_NOARGS, "Threads for large batches."},
-    {"set_min_batch_per_thread", set_min_batch_per_thread, METH_O, "States per thread at least."},
+    {"set_min_batch_per_thread", set_min_batch_per_thread, METH_O, "States per thread at least, for every kernel (0: each kernel's default)."},
     {NULL, NULL, 0, NULL}
 };
 
