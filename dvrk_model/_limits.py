@@ -75,6 +75,10 @@ LIMITS: dict[str, Limit] = {
     "integration_steps": Limit(20_000, "DVRK_MODEL_MAX_INTEGRATION_STEPS", "steps",
                                "steps a simulation needs (duration × fastest closed-loop rate / 4)",
                                "`simulate`, `simulate.simulate` (stiff gains, e.g. `--kp 1e12`)"),
+    "evaluations_per_second": Limit(50_000, "DVRK_MODEL_MAX_EVALUATIONS_PER_SECOND", "evaluations/s",
+                                    "evaluations of the closed loop per simulated second (of at least 1 s) before a "
+                                    "crawling solver is stopped (stiff, or sliding on a friction discontinuity)",
+                                    "`simulate`, `simulate.simulate` (runs take ~2 000/s)"),
     # ---- identify excite / fit (ident) ----
     "excite_periods": Limit(1000, "DVRK_MODEL_MAX_EXCITE_PERIODS", "periods", "periods an excitation writes",
                             "`identify excite --periods`"),

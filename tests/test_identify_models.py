@@ -283,6 +283,7 @@ def test_cli_refusals_one_line(tmp_path, rich_file, args, match):
     (["--periods", "100000000"], "--periods = 100000000 exceeds the limit"),
     (["--harmonics", "1000"], "--harmonics = 1000 exceeds the limit"),
     (["--periods", "1000", "--rate", "100000", "--base-frequency", "0.01"], "exceeds the limit"),
+    (["--rate", "1e308"], "= inf exceeds the limit"),        # rows past float64 (was an internal error, exit 3)
 ])
 def test_cli_excite_hostile_inputs(tmp_path, args, match):
     r = _run("excite", "-o", str(tmp_path / "t.csv"), *args)

@@ -588,6 +588,20 @@ def test_cli_writes_the_trajectory_csv(tmp_path, capsys):
     assert_close(data[-1, 1:4], s["qbar_final"], atol=1e-12, what="last row = the summary's final q̄")
 
 
+def test_cli_reference_starts_where_q0_starts_the_arm(tmp_path, capsys):
+    """Found in review: --q0 moved the arm but the ctc reference still started at the default --qbar0. The
+    reference's first row is the arm's first row, for the sine and the quintic."""
+    for traj in ("sine", "quintic"):
+        csv = tmp_path / f"{traj}.csv"
+        assert main(["--controller", "ctc", "--trajectory", traj, "--q0", "0.3", "-0.2", "0.12", "--qd0", "0.1", "0.1",
+                     "0.01", "--duration", "0.05", "--move-time", "2", "--csv", str(csv), "--quiet", "--json"]) == 0
+        capsys.readouterr()
+        header = csv.read_text(encoding="utf-8").splitlines()[0].split(",")
+        row0 = np.loadtxt(csv, delimiter=",", skiprows=1)[0]
+        ref = [row0[header.index(f"reference_{j} [{u}]")] for j, u in zip(ACTUATED, ("rad", "rad", "m"))]
+        assert_close(ref, row0[1:4], atol=1e-12, what=f"{traj}: reference(0) vs q̄(0)")
+
+
 def test_cli_initial_state_in_dvrk_joint_values(capsys):
     """--q0/--qd0 are the controller's values: q̄0 = S q0 + s, q̄̇0 = S q̇0 with the Classic's S = diag(−1, −1, +1)
     and s3 = −(0.4318 − 0.4162) m of its default instrument (PSM.json, LARGE_NEEDLE_DRIVER_400006.json, written
@@ -606,6 +620,9 @@ def test_cli_initial_state_in_dvrk_joint_values(capsys):
 
 @pytest.mark.parametrize("argv, match", [
     (["--qbar0", "0", "0", "0.1", "--q0", "0", "0", "0.1"], "not allowed with argument"),
+    (["--q0", "1e308", "0", "0.1"], "qbar0 must have entries of magnitude <= 10000"),
+    (["--qbar0", "-1e308", "0", "0.1"], "qbar0 must have entries of magnitude <= 10000"),
+    (["--controller", "ctc", "--omega", "1e308"], "omega must be small enough"),   # was an internal error
     (["--duration", "0.01", "--csv", "out.txt"], "expected a file name ending in .csv"),
     (["--controller", "lqr"], "invalid choice"),
     (["--duration", "-1"], "--duration: must be > 0"),
@@ -685,3 +702,17 @@ def test_power_balance_with_every_kind_of_extra_friction_term():
 
 #: the balance by hand integrates D by the trapezoid rule on the samples (second order; measured ~1e-5)
 TRAPEZOID_BALANCE = 1e-3
+
+
+def test_a_crawling_solver_is_stopped_in_one_line(monkeypatch, capsys):
+    """Found in review: computed torque on a quintic from rest slides on the Coulomb discontinuity and the solver
+    crawled for minutes (2 ms simulated in > 2 min). The run stops after ``evaluations_per_second`` × max(duration,
+    1 s) evaluations of the dynamics (its environment variable lowers it here) with exit 1 and one line."""
+    monkeypatch.setenv("DVRK_MODEL_MAX_EVALUATIONS_PER_SECOND", "2000")
+    assert main(["--controller", "ctc", "--trajectory", "quintic", "--duration", "0.002", "--move-time", "2",
+                 "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert "more than 2000 evaluations of the dynamics" in err and len(err.strip().splitlines()) == 1, err
+    monkeypatch.setenv("DVRK_MODEL_MAX_EVALUATIONS_PER_SECOND", "2000")      # a normal run stays well below it
+    assert main(["--controller", "pd", "--duration", "0.5", "--quiet", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["nfev"] < 2000

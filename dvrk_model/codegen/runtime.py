@@ -35,9 +35,9 @@ GENERATED_FILES = ("psm_dynamics.py", "psm_dynamics.c", "psm_dynamics.h", "psm_d
 #: default states per thread before a batch is split: threads from 2 × this many states (the measured
 #: crossover of scripts/bench_dynamics.py's "Threads" part, docs/benchmark.md: with the vector kernels a
 #: second thread pays for rnea only from ~16 000 states, for the regressor, whose output is 2.2 KB per state,
-#: from ~2 000), per kernel in :data:`MIN_BATCH_PER_THREAD_OF`, this value for the others
+#: from 2 000–4 000), per kernel in :data:`MIN_BATCH_PER_THREAD_OF`, this value for the others
 MIN_BATCH_PER_THREAD = 8192
-MIN_BATCH_PER_THREAD_OF = {"regressor": 1024}
+MIN_BATCH_PER_THREAD_OF = {"regressor": 2048}
 _MODULE = "dvrk_model.generated.psm_dynamics"
 _EXTENSION = "dvrk_model.generated._psm_dynamics"
 #: Probe geometry (generic: no special angle) at which the recorded rows are compared with the definition.

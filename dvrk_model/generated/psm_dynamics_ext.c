@@ -35,7 +35,7 @@
 
 #include "psm_dynamics.c"
 
-#define PSM_SOURCE_SHA256 "d16c063c6b1c459b7f321d5ec1ffa4c7a88ba2e373976acb8f3a1311f8138563"
+#define PSM_SOURCE_SHA256 "76097e3673b02b14c41532554dd523662f6b5cf3e4fcedcc4ea912591b11e442"
 
 /* ---- the vectorised batched kernels (psm_dynamics_simd.c), one copy per vector path ----------
  * baseline: the compiler's default target (SSE2 on x86-64; the portable vector code elsewhere);
@@ -177,7 +177,7 @@ static const psm_block_fn *simd_blocks(int path)
 static int n_threads = 1;
 /* states per thread before a batch is split, per kernel (in the kernels' order; the measured crossovers),
  * unless set_min_batch_per_thread(k) set one value for all (0 returns to these) */
-static const long min_batch_default_of[] = {8192, 8192, 8192, 8192, 8192, 1024, 8192, 8192};
+static const long min_batch_default_of[] = {8192, 8192, 8192, 8192, 8192, 2048, 8192, 8192};
 static long min_batch_per_thread = 0;
 
 /* 1: x holds one finite state read from o; 0: o is not one finite state. */

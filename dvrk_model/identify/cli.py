@@ -525,8 +525,8 @@ def _check_excite(args: argparse.Namespace) -> None:
         raise ValueError(f"--base-frequency {args.base_frequency:g} Hz × --harmonics {args.harmonics} = {top:g} Hz must be "
                          f"≤ {EXCITE_NYQUIST_FRACTION:g} × the Nyquist frequency of --rate {args.rate:g} Hz "
                          f"({EXCITE_NYQUIST_FRACTION * args.rate / 2:g} Hz): lower the frequency or raise the rate")
-    rows = args.periods * args.rate / args.base_frequency
-    check_limit("excite_rows", math.ceil(rows), "--periods × --rate / --base-frequency")
+    rows = args.periods * args.rate / args.base_frequency       # inf past float64: refused as too many rows
+    check_limit("excite_rows", math.ceil(rows) if math.isfinite(rows) else rows, "--periods × --rate / --base-frequency")
     for name, v in (("--max-velocity", args.max_velocity), ("--max-acceleration", args.max_acceleration)):
         small = [x for x in v if x < EXCITE_MIN_LIMIT]
         if small:

@@ -41,7 +41,9 @@ def _defaults(key: str) -> list[float]:
     return [CLI_DEFAULTS[key][name] for name in ACTUATED]
 
 
-def _build_controller(args: argparse.Namespace, model: Dynamics) -> Controller:
+def _build_controller(args: argparse.Namespace, model: Dynamics, qbar0: Sequence[float]) -> Controller:
+    """The controller of ``--controller``; its reference starts at the run's initial q̄ (``--qbar0`` or the
+    mapped ``--q0``)."""
     if args.controller == "none":
         return ZeroTorque()
     if args.controller == "gravity":
@@ -50,9 +52,9 @@ def _build_controller(args: argparse.Namespace, model: Dynamics) -> Controller:
     if args.controller == "pd":
         return PDGravity(model, target, kp=args.kp, kd=args.kd)
     if args.trajectory == "sine":
-        traj: Trajectory = Sinusoid(args.qbar0, args.amplitude, args.frequency)
+        traj: Trajectory = Sinusoid(qbar0, args.amplitude, args.frequency)
     else:
-        traj = Quintic(args.qbar0, target, duration=args.duration / 2 if args.move_time is None else args.move_time)
+        traj = Quintic(qbar0, target, duration=args.duration / 2 if args.move_time is None else args.move_time)
     return ComputedTorque(model, traj, omega=args.omega)
 
 
@@ -196,7 +198,7 @@ def main(argv: list[str] | None = None) -> int:
         qbar0, qbar_d0 = _start(args, psm)
         # the controllers get a perfect model: the plant in the same backend (MuJoCo: the package's own)
         model = psm if args.backend == "mujoco" else dynamics_backend(psm, args.backend)
-        controller = _build_controller(args, model)
+        controller = _build_controller(args, model, qbar0)
         result = simulate(psm, controller, qbar0, qbar_d0, args.duration, backend=args.backend,
                           method=args.method, rtol=args.rtol, atol=args.atol, sample_rate=args.sample_rate,
                           progress=False if args.quiet else None)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -198,6 +200,8 @@ class ComputedTorque(Controller):
         omega = as_finite_scalar("omega", omega)
         if omega <= 0:
             raise ValueError(f"omega must be > 0 rad/s; got {omega}")
+        if kp is None and not math.isfinite(omega * omega):
+            raise ValueError(f"omega must be small enough that the gain kp = omega² is finite; got {omega:g} rad/s")
         if not callable(trajectory):
             raise ValueError(f"trajectory must be callable t -> (q, qd, qdd); got {type(trajectory).__name__}")
         self.model, self.trajectory, self.omega = model, trajectory, omega

@@ -65,6 +65,14 @@ def _position_violations(psm: PSM, sol: Any, t: np.ndarray, qbar: np.ndarray,
 # ---------------------------------------------------------------------------------------------
 # The closed loop, its Coulomb discontinuities, and the integration
 # ---------------------------------------------------------------------------------------------
+class _Crawling(Exception):
+    """The solver needed more evaluations than the limit ``evaluations_per_second`` allows, at time ``t``."""
+
+    def __init__(self, t: float) -> None:
+        super().__init__(t)
+        self.t = t
+
+
 class _ClosedLoop:
     """The closed-loop vector field ``q̄̈ = FD(q̄, q̄̇, u(t, q̄, q̄̇))`` and its sticking modes.
 
@@ -96,6 +104,8 @@ class _ClosedLoop:
         self.sticky = tuple(int(j) for j in np.flatnonzero(steps))
         self.sides: dict[int, float] = {}
         self.evaluations = 0
+        #: evaluations after which the run is stopped (:class:`_Crawling`); set by :func:`_integrate`
+        self.max_evaluations = math.inf
         self._cache: dict[tuple, tuple] = {}
 
     def jump(self, q: np.ndarray) -> np.ndarray:
@@ -118,6 +128,8 @@ class _ClosedLoop:
         tau = self.control(t, q, seen)
         qdd = np.asarray(self.dyn.forward_dynamics(q, qd, tau if push is None else tau + push), dtype=float)
         self.evaluations += 1
+        if self.evaluations > self.max_evaluations:
+            raise _Crawling(t)
         if qdd.shape != (N_ACTUATED,) or not np.all(np.isfinite(qdd)):
             raise FloatingPointError(f"forward dynamics gave non-finite accelerations {qdd} at t = {t:g} s, q̄ = {q}")
         return qdd, tau
@@ -264,6 +276,11 @@ def _check_stiffness(loop: Any, q0: np.ndarray, qd0: np.ndarray, duration: float
                     "a number of steps")
 
 
+#: the largest initial |q̄| [rad, m] a run starts from: far outside any joint's range (±1.6 rad, 0.24 m), and small
+#: enough that a step still moves the angle (at 1e308, q + dq = q and the energy balance is meaningless)
+QBAR0_MAX = 1e4
+
+
 def simulate(psm: PSM, controller: Callable[[float, np.ndarray, np.ndarray], Any], qbar0: Any,
              qbar_d0: Any = None, duration: float = 1.0, *, backend: str | Dynamics | None = None,
              method: str = "DOP853", rtol: float = 1e-10, atol: float = 1e-12, max_step: float = math.inf,
@@ -302,7 +319,7 @@ def simulate(psm: PSM, controller: Callable[[float, np.ndarray, np.ndarray], Any
         raise ValueError(f"psm must be a dvrk_model.PSM; got {type(psm).__name__}")
     if not callable(controller):
         raise ValueError(f"controller must be callable (t, qbar, qbar_d) -> tau; got {type(controller).__name__}")
-    q0 = as_float_array("qbar0", qbar0, (N_ACTUATED,))
+    q0 = as_float_array("qbar0", qbar0, (N_ACTUATED,), max_abs=QBAR0_MAX)
     qd0 = _zeros() if qbar_d0 is None else as_float_array("qbar_d0", qbar_d0, (N_ACTUATED,))
     duration = _check_positive("duration", duration)
     rtol, atol = _check_positive("rtol", rtol), _check_positive("atol", atol)
@@ -434,6 +451,7 @@ def _integrate(loop: "_ClosedLoop", psm: PSM, q0: np.ndarray, qd0: np.ndarray, d
     from scipy.integrate import solve_ivp
 
     bounds = _bounds(psm)
+    loop.max_evaluations = limit_value("evaluations_per_second") * max(duration, 1.0)
     y0 = np.concatenate([q0, qd0, [0.0, 0.0]])
     t0, y_first = 0.0, y0.copy()
     pieces: list[tuple[float, Any]] = []
@@ -445,7 +463,13 @@ def _integrate(loop: "_ClosedLoop", psm: PSM, q0: np.ndarray, qd0: np.ndarray, d
         moving = _sides(loop, t0, y0, held)
         rhs, events, kinds = _segment(loop, psm, bounds, held, moving, on_time)
         loop.sides = moving
-        sol = solve_ivp(rhs, (t0, duration), y0, dense_output=True, events=events, **solver)
+        try:
+            sol = solve_ivp(rhs, (t0, duration), y0, dense_output=True, events=events, **solver)
+        except _Crawling as exc:
+            status, message = -1, (f"more than {loop.max_evaluations:g} evaluations of the dynamics by t = {exc.t:.6g} s "
+                                   "(the solver is crawling: stiff, or sliding on a friction discontinuity; limit "
+                                   "DVRK_MODEL_MAX_EVALUATIONS_PER_SECOND)")
+            break
         if sol.t.size >= 2 and sol.t[-1] > sol.t[0]:
             pieces.append((float(sol.t[0]), sol.sol))
         for k in range(len(bounds)):
