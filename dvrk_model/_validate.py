@@ -150,8 +150,6 @@ def as_float_array(
     batch: bool = False,
     allow_object: bool = False,
     max_abs: float | None = None,
-    batch_of: str | None = None,
-    out_per_state: int = 0,
     index_names: Sequence[str] | None = None,
 ) -> np.ndarray:
     """Return ``value`` as a float64 array of trailing shape ``shape``, or raise ``ValueError``.
@@ -167,17 +165,12 @@ def as_float_array(
     allow_object : if True, numpy object arrays (symbolic entries) pass unchanged
         apart from the shape check; finiteness cannot be checked for them.
     max_abs : if given, every entry must satisfy ``|x| <= max_abs``.
-    batch_of : the name of the batched call (e.g. ``"PSM.rnea"``): the array's own batch (its
-        leading axes) is checked with :func:`check_batch` before it is converted or scanned, with a
-        result of ``out_per_state`` float64 entries per state.
     index_names : for a 1-d array, the user's name of each entry (``PSM.parameter_names``): a non-finite
         or too large entry is named by it (``"parameters: yaw.coulomb must be finite; got inf"``), not by
         its index.
     """
     shape = tuple(shape)
     expected = ("(..., " + ", ".join(map(str, shape)) + ")") if batch else _shape_str(shape)
-    if batch_of is not None and isinstance(value, np.ndarray):     # before any conversion or copy
-        _check_own_batch(batch_of, name, value.shape, len(shape), out_per_state)
     if allow_object and isinstance(value, np.ndarray) and value.dtype == object:
         arr = value
     else:
@@ -187,8 +180,6 @@ def as_float_array(
         ok = False
     if not ok:
         raise ValueError(f"{name} must have shape {expected}; got shape {arr.shape}")
-    if batch_of is not None and arr is not value:                     # converted: before the finiteness check
-        _check_own_batch(batch_of, name, arr.shape, len(shape), out_per_state)
     if arr.dtype != object:
         named = index_names is not None and arr.ndim == 1 and len(index_names) == arr.size
         finite = np.isfinite(arr)
@@ -317,11 +308,11 @@ def check_batch(what: str, batch: Sequence[int], out_per_state: int = 0, argumen
     return states
 
 
-def _check_own_batch(what: str, name: str, shape: tuple[int, ...], core_ndim: int, out_per_state: int,
-                     limits: tuple[float, float] | None = None) -> None:
-    if len(shape) >= core_ndim:
-        lead = shape[: len(shape) - core_ndim]
-        check_batch(what, lead, out_per_state, name, limits)
+def _check_own_batch(what: str, name: str, shape: tuple[int, ...], out_per_state: int,
+                     limits: tuple[float, float]) -> None:
+    """:func:`check_batch` of one argument's own batch (its leading axes: a state is its last axis)."""
+    if shape:
+        check_batch(what, shape[:-1], out_per_state, name, limits)
 
 
 def batched_states(what: str, m: int, out_per_state: int = 0, *, optional: bool = False,
@@ -348,10 +339,10 @@ def batched_states(what: str, m: int, out_per_state: int = 0, *, optional: bool 
             out[k] = None
             continue
         if isinstance(v, np.ndarray):                   # its own batch, before it is converted or scanned
-            _check_own_batch(what, k, v.shape, 1, out_per_state, limits)
+            _check_own_batch(what, k, v.shape, out_per_state, limits)
         arr = as_float_array(k, v, (m,), batch=True)
         if not isinstance(v, np.ndarray):               # a sequence: its batch once it has a shape
-            _check_own_batch(what, k, arr.shape, 1, out_per_state, limits)
+            _check_own_batch(what, k, arr.shape, out_per_state, limits)
         out[k] = arr
     given = {k: (v, 1) for k, v in out.items() if v is not None}
     if len(given) > 1:

@@ -257,7 +257,7 @@ def _tag(arm: Any) -> str:
 
 # ---- the benchmark --------------------------------------------------------------------------------
 def run(sizes: tuple[int, ...], *, seed: int, urdf: Path | None, loop_cap: int, ne_loop_cap: int,
-        min_time: float, repeat: int, quiet: bool) -> Report:
+        min_time: float, repeat: int, quiet: bool, pin_r: Any = "read") -> Report:
     from dvrk_model import PSM
 
     report = Report(machine=machine_info())
@@ -265,7 +265,8 @@ def run(sizes: tuple[int, ...], *, seed: int, urdf: Path | None, loop_cap: int, 
     default = PSM()
     tag = _tag(default)
     report.notes.append(f"PSM() uses backend {default.backend!r} ({tag})")
-    pin_r = pinocchio_readings(urdf, ref, report.notes)
+    if isinstance(pin_r, str):                          # not handed over by the caller: read them here
+        pin_r = pinocchio_readings(urdf, ref, report.notes)
     kw = {"min_time": min_time, "repeat": repeat}
     numpy_path = ext = None
     if default.backend in ("generated", "compiled"):
@@ -1305,21 +1306,23 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"--json {args.json!r}: folder {str(folder)!r} does not exist")
     min_time, repeat = (0.02, 2) if args.quick else (0.1, 3)
     try:
+        from dvrk_model import PSM
+
+        arm = PSM()
+        notes: list[str] = []
+        pin_r = pinocchio_readings(urdf, arm, notes)      # both Pinocchio readings, read once for the whole run
         if args.peer_only:
             report = Report(machine=machine_info())
         else:
-            report = run(sizes, seed=args.seed, urdf=urdf, loop_cap=args.loop_cap,
-                         ne_loop_cap=max(1, args.loop_cap // 20), min_time=min_time, repeat=repeat, quiet=args.quiet)
+            report = run(sizes, seed=args.seed, urdf=urdf, loop_cap=args.loop_cap, ne_loop_cap=max(1, args.loop_cap // 20),
+                         min_time=min_time, repeat=repeat, quiet=args.quiet, pin_r=pin_r)
+        report.notes += notes
         if args.peer_only or not (args.quick or args.no_peer):
             import tempfile
 
-            from dvrk_model import PSM
-
-            arm = PSM()
             with tempfile.TemporaryDirectory(prefix="dvrk_probe_") as tmp:
                 report.peak = peak_probe(Path(tmp))
-            report.head_to_head = head_to_head(arm, seed=args.seed, quiet=args.quiet,
-                                               pin_r=pinocchio_readings(urdf, arm, report.notes))
+            report.head_to_head = head_to_head(arm, seed=args.seed, quiet=args.quiet, pin_r=pin_r)
             report.threads = thread_crossover(arm, seed=args.seed)
     except (ValueError, OSError) as exc:     # e.g. a URDF Pinocchio cannot read: one line, exit 2
         print(f"{parser.prog}: error: {exc}", file=sys.stderr)

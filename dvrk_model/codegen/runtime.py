@@ -227,6 +227,9 @@ class GeneratedDynamics:
         self._cols = (None if arm.n == mod.N_BODIES else
                       np.r_[np.arange(nl), N_BODY_PARAMETERS * mod.N_BODIES + np.arange(len(arm.parameters) - nl)])
         self._ext = None
+        #: ``all_finite(*arrays)``: True/False for exact C-contiguous float64 arrays (one C pass), None for other
+        #: inputs (validate them the general way); None without the extension
+        self.all_finite = None
         if compiled:
             ext, why = compiled_status(module)
             if ext is None:
@@ -234,7 +237,7 @@ class GeneratedDynamics:
             else:
                 cols = None if self._cols is None else self._cols.tolist()
                 self._ext = ext.Kernels(np.ascontiguousarray(self.params), cols)
-        self._ext_module = ext if self._ext is not None else None
+                self.all_finite = ext.all_finite_arrays
         #: True when the compiled extension evaluates (else the generated numpy/math module)
         self.compiled = self._ext is not None
         #: what PSM.backend reports: "compiled" (the extension) or "generated" (numpy/math)
@@ -242,9 +245,6 @@ class GeneratedDynamics:
         #: the functions whose batched kernel checks its own result (a non-finite entry raises OverflowError),
         #: so that their callers need no second pass over it: the regressor's 3 p entries per state
         self.finite_checked = frozenset({"regressor"}) if self.compiled else frozenset()
-        #: ``all_finite(*arrays)``: True/False for exact C-contiguous float64 arrays (one C pass), None for other
-        #: inputs (validate them the general way); None without the extension
-        self.all_finite = getattr(self._ext_module, "all_finite_arrays", None) if self.compiled else None
         #: the compiled single-state functions (``single.rnea(qbar, qbar_d, qbar_dd)`` …): each returns the
         #: result, or None unless every argument is one finite state (3,) and the result is finite; or None
         self.single = self._ext

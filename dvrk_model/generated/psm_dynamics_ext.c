@@ -35,7 +35,21 @@
 
 #include "psm_dynamics.c"
 
-#define PSM_SOURCE_SHA256 "76097e3673b02b14c41532554dd523662f6b5cf3e4fcedcc4ea912591b11e442"
+#define PSM_SOURCE_SHA256 "602a5d26dbf287d56ad72fa1ae874a49c7c905ae96c5638841a8781f17a7c8b5"
+
+/* 1 if every x[i] is finite. Branch-free on the bits (an exponent of all ones, inf or NaN, carries
+ * into the sign bit when 1 is added to it), so that the compiler vectorises it.
+ * Also the vector paths' check of the rows they wrote (psm_rows_nonfinite). */
+static int all_finite(const double *x, long n)
+{
+    unsigned long long acc = 0, u;
+    long i;
+    for (i = 0; i < n; ++i) {
+        memcpy(&u, x + i, sizeof u);
+        acc |= ((u & 0x7ff0000000000000ULL) + 0x0010000000000000ULL) & 0x8000000000000000ULL;
+    }
+    return acc == 0;
+}
 
 /* ---- the vectorised batched kernels (psm_dynamics_simd.c), one copy per vector path ----------
  * baseline: the compiler's default target (SSE2 on x86-64; the portable vector code elsewhere);
@@ -220,18 +234,6 @@ static int read_state(PyObject *o, double x[PSM_NQ])
     return 1;
 }
 
-/* 1 if every x[i] is finite. Branch-free on the bits (an exponent of all ones, inf or NaN, carries
- * into the sign bit when 1 is added to it), so that the compiler vectorises it. */
-static int all_finite(const double *x, long n)
-{
-    unsigned long long acc = 0, u;
-    long i;
-    for (i = 0; i < n; ++i) {
-        memcpy(&u, x + i, sizeof u);
-        acc |= ((u & 0x7ff0000000000000ULL) + 0x0010000000000000ULL) & 0x8000000000000000ULL;
-    }
-    return acc == 0;
-}
 
 /* A C-contiguous float64 array of shape (rows, cols) with rows in {1, n} (or exactly n if
  * exact); sets *step to cols (n rows) or 0 (one row). NULL with an exception otherwise. */

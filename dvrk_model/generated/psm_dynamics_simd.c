@@ -151,21 +151,14 @@ PSM_INLINE void PSM_FN(psm_store_rows)(const PSM_V *o, int n, double *out, int m
         }
 }
 
-/* The number of the m rows of n values at out (state l's at out + l * n) with a non-finite entry: on
- * the bits (an exponent of all ones, inf or NaN, carries into the sign bit when 1 is added to it),
- * branch-free, so that the compiler vectorises it. */
+/* The number of the m rows of n values at out (state l's at out + l * n) with a non-finite entry
+ * (the extension's all_finite on each row). */
 PSM_INLINE long PSM_FN(psm_rows_nonfinite)(const double *out, int n, int m)
 {
     long bad = 0;
-    int c, l;
-    for (l = 0; l < m; ++l) {
-        unsigned long long acc = 0, u;
-        for (c = 0; c < n; ++c) {
-            memcpy(&u, out + (long)l * n + c, sizeof u);
-            acc |= ((u & 0x7ff0000000000000ULL) + 0x0010000000000000ULL) & 0x8000000000000000ULL;
-        }
-        bad += acc != 0;
-    }
+    int l;
+    for (l = 0; l < m; ++l)
+        bad += !all_finite(out + (long)l * n, n);
     return bad;
 }
 
